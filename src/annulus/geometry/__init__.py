@@ -1,0 +1,1 @@
+"""Shared geometry: the pinhole camera of WORLD.md and rotations."""

@@ -1,0 +1,40 @@
+"""What WORLD.md calls alpha_t, phase, roll and p, computed from body attitude and velocity."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from annulus.physics.rigid import roll_angle
+from annulus.physics.sixdof import Trajectory
+
+
+def attitude_angles(R: np.ndarray, v_air: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """alpha_t (angle from x_b to the air-relative velocity) and phase (azimuth in B of the
+    part of x_b normal to that velocity, atan2(n_y, n_x)), radians."""
+    xb = R[..., :, 0]
+    vhat = v_air / np.linalg.norm(v_air, axis=-1, keepdims=True)
+    c = np.einsum("...i,...i->...", xb, vhat)
+    n = xb - c[..., None] * vhat
+    alpha = np.arctan2(np.linalg.norm(n, axis=-1), c)
+    return alpha, np.arctan2(n[..., 1], n[..., 0])
+
+
+def observables(traj: Trajectory, times: np.ndarray | None = None) -> pd.DataFrame:
+    """Table of t_s, z_ft, speed_fps, alpha_t_deg, phase_deg, roll_deg, p_rps, x_ft, y_ft."""
+    if times is None:
+        r, v, R, w = traj.r, traj.v, traj.R, traj.omega_b
+        times = traj.t
+    else:
+        r, v, R, w = traj.states_at(times)
+    v_air = v - np.asarray(traj.params.wind_fps)
+    alpha, phase = attitude_angles(R, v_air)
+    return pd.DataFrame({
+        "t_s": times,
+        "x_ft": r[:, 0], "y_ft": r[:, 1], "z_ft": r[:, 2],
+        "speed_fps": np.linalg.norm(v, axis=-1),
+        "alpha_t_deg": np.degrees(alpha),
+        "phase_deg": np.degrees(phase),
+        "roll_deg": np.degrees(roll_angle(R)),
+        "p_rps": w[:, 0] / (2 * np.pi),
+    })
