@@ -13,7 +13,10 @@ def attitude_angles(R: np.ndarray, v_air: np.ndarray) -> tuple[np.ndarray, np.nd
     """alpha_t (angle from x_b to the air-relative velocity) and phase (azimuth in B of the
     part of x_b normal to that velocity, atan2(n_y, n_x)), radians."""
     xb = R[..., :, 0]
-    vhat = v_air / np.linalg.norm(v_air, axis=-1, keepdims=True)
+    speed = np.linalg.norm(v_air, axis=-1, keepdims=True)
+    # At release in still air there is no airflow yet: measure from straight down.
+    down = np.broadcast_to([0.0, 0.0, -1.0], v_air.shape)
+    vhat = np.where(speed > 1e-9, v_air / np.where(speed > 1e-9, speed, 1.0), down)
     c = np.einsum("...i,...i->...", xb, vhat)
     n = xb - c[..., None] * vhat
     alpha = np.arctan2(np.linalg.norm(n, axis=-1), c)

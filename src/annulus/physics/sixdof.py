@@ -46,8 +46,8 @@ class SimParams:
     alpha0_deg: float = 4.0
     phase0_deg: float = 0.0
     roll0_deg: float = 0.0
-    omega_t_rps: float = 0.0             # initial transverse rate (nutation)
-    omega_t_az_deg: float = 90.0         # its direction in the body y-z plane, from y_b
+    cone_deg: float = 0.0                # nutation: axis off the angular momentum at release
+    cone_az_deg: float = 0.0             # toward this azimuth in B, about the momentum
     trim_deg: float = 0.0                # aero_trim
     trim_az_deg: float = 0.0
     mass_tilt_deg: float = 0.0           # mass_asymmetry: principal axis tilt
@@ -118,13 +118,29 @@ def initial_state(sp: SimParams) -> np.ndarray:
         r, v, R, w = sp.start
         y[0:3], y[3:6], y[6:10], y[10:13] = r, v, matrix_to_quat(np.asarray(R)), w
         return y
-    R = release_attitude(math.radians(sp.alpha0_deg), math.radians(sp.phase0_deg),
-                         math.radians(sp.roll0_deg))
+    a0, f0 = math.radians(sp.alpha0_deg), math.radians(sp.phase0_deg)
+    p = 2 * math.pi * sp.p_rps
     y[0:3] = (WORLD.release_point_ft[0], WORLD.release_point_ft[1], sp.release_height_ft)
+    y[10] = p
+    if sp.cone_deg == 0.0:
+        R = release_attitude(a0, f0, math.radians(sp.roll0_deg))
+    else:
+        # The angular momentum keeps the baseline's release direction h; the axis is released
+        # cone_deg off it, with the transverse rate that makes a free top cone about h.
+        R0 = release_attitude(a0, f0, 0.0)
+        h = R0[:, 0]
+        az = math.radians(sp.cone_az_deg)
+        e = np.array([math.cos(az), math.sin(az), 0.0])
+        e -= e.dot(h) * h
+        e /= np.linalg.norm(e)
+        c = math.radians(sp.cone_deg)
+        R = axis_angle_matrix(np.cross(h, e), c) @ R0
+        R = R @ axis_angle_matrix([1.0, 0.0, 0.0], math.radians(sp.roll0_deg))
+        xb = R[:, 0]
+        eperp = (h - math.cos(c) * xb) / math.sin(c)
+        wperp = sp.model.Ix_slug_ft2 * p * math.tan(c) / sp.model.I_slug_ft2 * eperp
+        y[10:13] = R.T @ (p * xb + wperp)
     y[6:10] = matrix_to_quat(R)
-    az = math.radians(sp.omega_t_az_deg)
-    wt = 2 * math.pi * sp.omega_t_rps
-    y[10:13] = (2 * math.pi * sp.p_rps, wt * math.cos(az), wt * math.sin(az))
     return y
 
 
