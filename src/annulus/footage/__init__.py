@@ -1,0 +1,1 @@
+"""Footage on disk: clip sidecars, drop manifests and frame sources."""

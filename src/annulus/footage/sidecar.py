@@ -1,0 +1,143 @@
+"""The clip sidecar `camera.toml` of WORLD.md: a profile's intrinsics, overridden field by
+field, plus the pose and marks actually used."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+from annulus.errors import InputError
+from annulus.world.fields import Table, load_toml
+from annulus.world.registry import CameraSpec, Intrinsics, Marks, Pose, camera_profile
+
+SIDECAR = "camera.toml"
+_INTR = ("focal_length_mm", "pixel_pitch_mm", "principal_point_px", "radial_k1", "nominal_fps",
+         "picture_columns")
+_POSE = ("position_ft", "look_at_ft", "image_up")
+_MARKS = ("release_lamp_ft", "timing_lamp_box_px", "timing_period_s", "timing_pulse_s")
+
+
+def _intrinsics(t: Table | None, base: Intrinsics) -> Intrinsics:
+    if t is None:
+        return base
+    t.unknown(set(_INTR))
+    cols = t.vector("picture_columns", 2, base.picture_columns)
+    if any(c != int(c) for c in cols):
+        raise t.error("picture_columns", f"expected whole column numbers, got {list(cols)}")
+    intr = Intrinsics(
+        focal_length_mm=t.number("focal_length_mm", base.focal_length_mm, positive=True),
+        pixel_pitch_mm=t.number("pixel_pitch_mm", base.pixel_pitch_mm, positive=True),
+        principal_point_px=t.vector("principal_point_px", 2, base.principal_point_px),
+        radial_k1=t.number("radial_k1", base.radial_k1, lo=-1.0, hi=1.0),
+        nominal_fps=t.number("nominal_fps", base.nominal_fps, positive=True, hi=1.0e5),
+        picture_columns=(int(cols[0]), int(cols[1])),
+        width_px=base.width_px, height_px=base.height_px)
+    c0, c1 = intr.picture_columns
+    if not 0 <= c0 < c1 <= intr.width_px:
+        raise t.error("picture_columns", f"must satisfy 0 <= first < end <= {intr.width_px}")
+    cx, cy = intr.principal_point_px
+    if not (0 <= cx < intr.width_px and 0 <= cy < intr.height_px):
+        raise t.error("principal_point_px", "lies outside the frame")
+    return intr
+
+
+def _pose(t: Table | None, base: Pose) -> Pose:
+    if t is None:
+        return base
+    t.unknown(set(_POSE))
+    pose = Pose(t.vector("position_ft", 3, base.position_ft),
+                t.vector("look_at_ft", 3, base.look_at_ft),
+                t.vector("image_up", 3, base.image_up))
+    f = np.subtract(pose.look_at_ft, pose.position_ft)
+    nf = np.linalg.norm(f)
+    if nf == 0:
+        raise t.error("look_at_ft", "equals position_ft")
+    up = np.asarray(pose.image_up)
+    if np.linalg.norm(up) == 0 or np.linalg.norm(np.cross(up, f / nf)) < 1e-6 * np.linalg.norm(up):
+        raise t.error("image_up", "is zero or parallel to the line of sight")
+    return pose
+
+
+def _marks(t: Table | None, base: Marks, intr: Intrinsics) -> Marks:
+    if t is None:
+        return base
+    t.unknown(set(_MARKS))
+    box = t.vector("timing_lamp_box_px", 4, base.timing_lamp_box_px)
+    if any(b != int(b) for b in box):
+        raise t.error("timing_lamp_box_px", "expected whole pixel numbers")
+    x0, y0, x1, y1 = (int(b) for b in box)
+    if not (0 <= x0 < x1 <= intr.width_px and 0 <= y0 < y1 <= intr.height_px):
+        raise t.error("timing_lamp_box_px", "must be x0 < x1, y0 < y1 inside the frame")
+    marks = Marks(release_lamp_ft=t.vector("release_lamp_ft", 3, base.release_lamp_ft),
+                  timing_lamp_box_px=(x0, y0, x1, y1),
+                  timing_period_s=t.number("timing_period_s", base.timing_period_s,
+                                           positive=True),
+                  timing_pulse_s=t.number("timing_pulse_s", base.timing_pulse_s, positive=True))
+    if marks.timing_pulse_s >= marks.timing_period_s:
+        raise t.error("timing_pulse_s", "must be shorter than timing_period_s")
+    return marks
+
+
+def parse_sidecar(data: dict, path: str | Path, profile: str | None = None) -> CameraSpec:
+    t = Table(data, path)
+    t.unknown({"profile", "intrinsics", "pose", "marks"})
+    name = t.string("profile")
+    if profile is not None and profile != name:
+        raise InputError(f"sidecar says {name!r} but the camera was given as {profile!r}",
+                         path, "profile")
+    try:
+        base = camera_profile(name)
+    except InputError as e:
+        raise InputError(e.reason, path, "profile") from None
+    intr = _intrinsics(t.table("intrinsics", required=False), base.intrinsics)
+    pose = _pose(t.table("pose", required=False), base.pose)
+    marks = _marks(t.table("marks", required=False), base.marks, intr)
+    return replace(base, intrinsics=intr, pose=pose, marks=marks)
+
+
+def read_sidecar(path: str | Path, profile: str | None = None) -> CameraSpec:
+    """Read a clip's `camera.toml` (or the file given). `profile`, where given, must match."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / SIDECAR
+    return parse_sidecar(load_toml(path), path, profile)
+
+
+def camera_for_clip(clip_dir: str | Path, profile: str | None) -> CameraSpec:
+    """The clip's sidecar where there is one (checked against `profile`), else the profile."""
+    side = Path(clip_dir) / SIDECAR
+    if side.exists():
+        return read_sidecar(side, profile)
+    if profile is None:
+        raise InputError("no camera.toml in the clip and no --camera profile given", clip_dir)
+    return camera_profile(profile)
+
+
+def sidecar_dict(spec: CameraSpec) -> dict:
+    i, p, m = spec.intrinsics, spec.pose, spec.marks
+    return {
+        "profile": spec.profile,
+        "intrinsics": {
+            "focal_length_mm": i.focal_length_mm, "pixel_pitch_mm": i.pixel_pitch_mm,
+            "principal_point_px": list(i.principal_point_px), "radial_k1": i.radial_k1,
+            "nominal_fps": i.nominal_fps, "picture_columns": list(i.picture_columns)},
+        "pose": {"position_ft": list(p.position_ft), "look_at_ft": list(p.look_at_ft),
+                 "image_up": list(p.image_up)},
+        "marks": {"release_lamp_ft": list(m.release_lamp_ft),
+                  "timing_lamp_box_px": list(m.timing_lamp_box_px),
+                  "timing_period_s": m.timing_period_s, "timing_pulse_s": m.timing_pulse_s},
+    }
+
+
+def write_sidecar(path: str | Path, spec: CameraSpec) -> Path:
+    """Write `camera.toml` (into a clip folder, or to the file given), atomically."""
+    from annulus.footage.atomic import write_text
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / SIDECAR
+    write_text(path, tomli_w.dumps(sidecar_dict(spec)))
+    return path
