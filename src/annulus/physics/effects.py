@@ -119,9 +119,9 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in [
            "a line at a frequency tied to nothing on the body", _forcing),
     Effect("camera_pose_error", "render",
            {"deg": Param(0.5, 1.5, 1.0, "deg", True), "az_deg": AZ, "camera_index": Param(
-               0, 5, 0, "")},
+               0, 3, 0, "")},
            "one camera's alpha_t is biased against the others", _same),
-    Effect("magnus", "sim", {"cmpa": Param(-1.0, 1.0, 0.3, "/rad", True)},
+    Effect("magnus", "sim", {"cmpa": Param(0.004, 0.02, 0.008, "/rad", True)},
            "campaign: apparent C_dyn shifts with roll rate", lambda sp, v:
            replace(sp, Cmpalpha=v["cmpa"])),
 ]}

@@ -1,0 +1,72 @@
+"""annulus-sim: print a simulated drop as CSV, one row per 10 ms from release to the net."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from annulus.cli.common import guarded
+from annulus.errors import InputError
+from annulus.physics.effects import EFFECTS, apply_effect
+from annulus.physics.observables import observables
+from annulus.physics.sixdof import SimParams, simulate
+from annulus.world.registry import model
+
+COLUMNS = ["t_s", "z_ft", "speed_fps", "alpha_t_deg", "phase_deg", "p_rps"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        raise InputError(message)
+
+
+def parse_effect_params(items: list[str]) -> dict[str, float]:
+    out = {}
+    for it in items:
+        key, sep, val = it.partition("=")
+        if not sep or not key:
+            raise InputError(f"expected KEY=VALUE, got {it!r}", field="--effect-param")
+        try:
+            out[key] = float(val)
+        except ValueError:
+            raise InputError(f"{key}: not a number: {val!r}", field="--effect-param") from None
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="annulus-sim", description=__doc__)
+    p.add_argument("--model", required=True, help="model id from the models table")
+    p.add_argument("--roll-rps", type=float, required=True, help="roll rate, rev/s")
+    p.add_argument("--cdyn", type=float, required=True, help="dynamic stability coefficient")
+    p.add_argument("--cmalpha", type=float, help="default: the model's")
+    p.add_argument("--clalpha", type=float, help="default: the model's")
+    p.add_argument("--alpha0-deg", type=float, default=4.0,
+                   help="nose tilt from the vertical at release (default 4)")
+    p.add_argument("--phase0-deg", type=float, default=0.0)
+    p.add_argument("--effect", choices=sorted(EFFECTS), default="none")
+    p.add_argument("--effect-param", action="append", default=[], metavar="KEY=VALUE")
+    return p
+
+
+@guarded("annulus-sim")
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    for name in ("roll_rps", "cdyn", "cmalpha", "clalpha", "alpha0_deg", "phase0_deg"):
+        v = getattr(a, name)
+        if v is not None and not np.isfinite(v):
+            raise InputError(f"must be finite, got {v}", field="--" + name.replace("_", "-"))
+    if not 0.0 <= a.alpha0_deg < 90.0:
+        raise InputError("must be in [0, 90)", field="--alpha0-deg")
+    sp = SimParams(model(a.model), a.roll_rps, a.cdyn, Cmalpha=a.cmalpha, CLalpha=a.clalpha,
+                   alpha0_deg=a.alpha0_deg, phase0_deg=a.phase0_deg)
+    if a.effect_param and a.effect == "none":
+        raise InputError("--effect-param given without --effect")
+    sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
+    traj = simulate(sp)
+    end = traj.t_net_s if np.isfinite(traj.t_net_s) else traj.t[-1]
+    times = np.arange(0.0, end + 1e-9, 0.01)
+    ob = observables(traj, times)
+    ob[COLUMNS].to_csv(sys.stdout, index=False, float_format="%.6g", lineterminator="\n")
+    return 0
