@@ -56,8 +56,9 @@ def _pose(t: Table | None, base: Pose) -> Pose:
     if nf == 0:
         raise t.error("look_at_ft", "equals position_ft")
     up = np.asarray(pose.image_up)
-    if np.linalg.norm(up) == 0 or np.linalg.norm(np.cross(up, f / nf)) < 1e-6 * np.linalg.norm(up):
-        raise t.error("image_up", "is zero or parallel to the line of sight")
+    # within 1 deg of the line of sight the image's roll is ill-defined
+    if np.linalg.norm(up) == 0 or np.linalg.norm(np.cross(up, f / nf)) < 0.0175 * np.linalg.norm(up):
+        raise t.error("image_up", "is zero or (nearly) parallel to the line of sight")
     return pose
 
 
