@@ -1,0 +1,148 @@
+"""Each camera's clock from its marks: the timing lamp's pulses give the true frame rate and
+the phase of frame 0; the release lamp says which pulse is t = 0.
+
+Model (WORLD.md): frame k's time stamp is s_k = tau + k / f, the middle of its exposure
+[s_k - e/2, s_k + e/2] with e = 1 / (2 f) (180-deg shutter). Pulses are lit over
+[0.1 j, 0.1 j + 0.010] s, phase-locked to release. The timing box's brightness is taken as
+D + G min(1, overlap / o_sat): proportional to the light the frame collected, up to a
+saturation level o_sat that is fitted too, so a box drawn simply lit-or-dark also reads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+
+@dataclass(frozen=True)
+class Clock:
+    tau_s: float          # stamp of frame number 0, s since release
+    fps: float
+    sigma_tau_s: float
+    sigma_fps: float
+    release_lamp_t_s: float  # release instant from the release lamp alone, on this clock
+    n_pulses: int
+
+    def t(self, frame: np.ndarray) -> np.ndarray:
+        """Mid-exposure time since release of film frame numbers."""
+        return self.tau_s + np.asarray(frame, float) / self.fps
+
+
+def _overlap(stamps: np.ndarray, e: float, period: float, pulse: float) -> np.ndarray:
+    a, b = stamps - e / 2, stamps + e / 2
+    j0 = np.floor(a / period)
+    ov = np.zeros_like(stamps)
+    for dj in (-1.0, 0.0, 1.0):  # exposures are shorter than the period
+        p0 = (j0 + dj) * period
+        ov += np.clip(np.minimum(b, p0 + pulse) - np.maximum(a, p0), 0.0, None)
+    return ov
+
+
+def _normalise(x: np.ndarray) -> np.ndarray:
+    lo, hi = np.percentile(x, 5), np.percentile(x, 99.5)
+    return (x - lo) / max(hi - lo, 1e-9)
+
+
+def _pulse_groups(k: np.ndarray, n: np.ndarray, thr: float = 0.08) -> list[tuple[float, int]]:
+    """(brightness-weighted frame, first frame) of each run of lit frames."""
+    lit = n > thr
+    out, run = [], []
+    for kk, nn, ll in zip(k, n, lit):
+        if ll and (not run or kk == run[-1][0] + 1):
+            run.append((kk, nn))
+            continue
+        if run:
+            w = np.array([r[1] for r in run])
+            out.append((float(np.sum(w * [r[0] for r in run]) / w.sum()), run[0][0]))
+            run = []
+        if ll:
+            run = [(kk, nn)]
+    if run:
+        w = np.array([r[1] for r in run])
+        out.append((float(np.sum(w * [r[0] for r in run]) / w.sum()), run[0][0]))
+    return out
+
+
+def release_from_lamp(k: np.ndarray, level: np.ndarray) -> float:
+    """Release as a fractional frame number (stamp units) from the release lamp: the lamp's
+    light in the frame spanning release is the fraction of that exposure before t = 0."""
+    n = np.clip(_normalise(level), 0.0, 1.0)
+    on = n > 0.5
+    if on.all() or not on.any():
+        return float("nan")
+    # last frame lit before the lamp stays dark
+    dark_after = np.flatnonzero(on)[-1] + 1
+    if dark_after >= len(k):
+        return float("nan")
+    kl, kd = k[dark_after - 1], k[dark_after]
+    frac = n[dark_after] if 0.02 < n[dark_after] < 0.98 else (
+        n[dark_after - 1] if 0.02 < n[dark_after - 1] < 0.98 else None)
+    if frac is not None:
+        kk = kd if 0.02 < n[dark_after] < 0.98 else kl
+        return float(kk - 0.25 + 0.5 * frac)
+    return float(0.5 * (kl + 0.25 + kd - 0.25))  # fell in the closed half of the shutter
+
+
+def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal_fps: float,
+              period: float = 0.1, pulse: float = 0.010) -> Clock | None:
+    """Fit tau and f to one clip's timing-box levels (frames in order, damaged ones left out)."""
+    k = np.asarray(k, float)
+    n = _normalise(np.asarray(box, float))
+    groups = _pulse_groups(k, n)
+    if len(groups) < 3:
+        return None
+    kr = release_from_lamp(k, np.asarray(release_level, float))
+    # Pulse numbering: spacing is period * f frames. Number the runs in order, refitting the
+    # spacing as the span grows, so a 3% rate error never skips a pulse across the scan gap.
+    cents = np.array([g[0] for g in groups])
+    j = np.zeros(len(cents))
+    b = period * nominal_fps
+    for i in range(1, len(cents)):
+        j[i] = j[i - 1] + max(1.0, np.round((cents[i] - cents[i - 1]) / b))
+        if i >= 2:
+            b = np.polyfit(j[: i + 1], cents[: i + 1], 1)[0]
+    f = b / period
+    # A pulse centre is at stamp time period*j + pulse/2 (exposure-trapezoid centre).
+    b, a = np.polyfit(j, cents, 1)  # cents = a + b j  -> frame of pulse j
+    if np.isfinite(kr):
+        j_rel = np.round((kr - a) / b - pulse / 2 / period)  # pulse index of release
+    else:
+        j_rel = 0.0
+    tau0 = -(a + b * j_rel) / f + pulse / 2  # stamp of frame 0 relative to release
+    tau0 = tau0 if np.isfinite(tau0) else 0.0
+
+    # Fit about the middle frame so that the two timing parameters are nearly uncorrelated.
+    km = float(np.mean(k))
+    tm0 = tau0 + km / f
+
+    def model(x):
+        tm, fps, D, G, osat = x
+        ov = _overlap(tm + (k - km) / fps, 0.5 / fps, period, pulse)
+        return D + G * np.minimum(1.0, ov / osat)
+
+    e0 = 0.5 / f
+    best = None
+    for dt in (0.0, -0.25 / f, 0.25 / f):  # the cost has kinks: start from a few phases
+        x0 = [tm0 + dt, f, 0.0, 1.0, min(e0, pulse)]
+        lo = [tm0 - 0.5 / f, f * 0.995, -0.5, 0.1, 1e-6]
+        hi = [tm0 + 0.5 / f, f * 1.005, 0.5, 3.0, max(e0, pulse)]
+        r = least_squares(lambda x: model(x) - n, x0, bounds=(lo, hi), loss="soft_l1",
+                          f_scale=0.05, x_scale=[1e-4, 1e-3, 0.01, 0.01, 1e-4])
+        if best is None or r.cost < best.cost:
+            best = r
+    res = best
+    J = res.jac
+    dof = max(len(n) - 5, 1)
+    s2 = 2 * res.cost / dof
+    # pinv: a lit-or-dark box leaves o_sat at its bound with no information
+    cov = np.linalg.pinv(J.T @ J) * s2
+    sig = np.sqrt(np.clip(np.diag(cov), 0, None))
+    tm, fps = res.x[0], res.x[1]
+    tau = tm - km / fps
+    # propagate to tau = tm - km/f
+    g = np.array([1.0, km / fps**2])
+    sig_tau = float(np.sqrt(max(g @ cov[:2, :2] @ g, 0.0)))
+    rel_t = tau + kr / fps if np.isfinite(kr) else float("nan")
+    return Clock(float(tau), float(fps), sig_tau, float(sig[1]), float(rel_t), len(groups))
