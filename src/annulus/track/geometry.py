@@ -1,0 +1,190 @@
+"""From one camera's image measurements to the body's attitude in B, with full perspective.
+
+Input is the per-frame table of image measurements (outer and inner annulus ellipses, light,
+fiducial angle, each with sigmas). Per frame:
+- the outer circle's pose from its conic gives the base centre in B (range from size), and two
+  candidate base normals; the light, which sits L forward of the base on the axis, picks one;
+- alpha_light: the axis that puts the light on its pixel, given the base centre;
+- alpha_ellipse: the axis from the ellipses' shapes alone (outer and inner circles combined);
+- the fiducial's image direction, carried onto the base plane, gives y_b and so the roll.
+The flight path is the c.g.'s own 3-D track (base centre moved L_cg along the axis),
+differentiated locally; alpha_t, phase and roll follow WORLD.md's definitions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from scipy.signal import savgol_filter
+
+from annulus.geometry.camera import Camera
+from annulus.geometry.circle_pose import circle_poses, light_axis, plane_point
+from annulus.geometry.conic import ellipse_to_conic
+from annulus.physics.rigid import roll_angle
+from annulus.world.registry import WORLD, Model
+
+IN_FT = 1.0 / 12.0
+ELLIPSE = ("cx_px", "cy_px", "a_px", "b_px", "theta_deg")
+INNER = tuple("in_" + c for c in ELLIPSE)
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    return math.atan2(np.linalg.norm(np.cross(u, v)), float(u @ v))
+
+
+def _pose(cam: Camera, e: np.ndarray, radius_ft: float):
+    return circle_poses(cam, ellipse_to_conic(*e), radius_ft)
+
+
+def _ellipse_normal(cam, e, sig, radius_ft, ref):
+    """Normal nearest ref from an ellipse, with a 1-sigma angle from the ellipse's sigmas."""
+    sols = _pose(cam, e, radius_ft)
+    if not sols:
+        return None, None, math.inf
+    c, n = min(sols, key=lambda s: _angle(s[1], ref))
+    dn2 = 0.0
+    for i in range(5):
+        if not np.isfinite(sig[i]) or sig[i] <= 0:
+            continue
+        ep = e.copy()
+        ep[i] += sig[i]
+        sp = _pose(cam, ep, radius_ft)
+        if sp:
+            dn2 += min(_angle(s[1], n) for s in sp) ** 2
+    # Near zero tilt b/a = cos(tilt) is flat: the linear estimate understates the scatter.
+    floor = math.sqrt(2.0 * max(sig[2], sig[3]) / e[2]) if e[2] > 0 else math.inf
+    return c, n, max(math.sqrt(dn2), 0.5 * floor)
+
+
+def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFrame:
+    """Per-frame base centre, range and the two axis estimates in B.
+
+    Adds columns base_x_ft, base_y_ft, base_z_ft, range_ft, nl_x/y/z (axis from the light),
+    ne_x/y/z (axis from the ellipses), sig_nl_rad, sig_ne_rad, yb_x/y/z (fiducial direction).
+    """
+    R_out = WORLD.annulus_outer_radius_in * IN_FT
+    R_in = WORLD.annulus_inner_radius_in * IN_FT
+    L = model.light_depth_in * IN_FT
+    n = len(meas)
+    out = {k: np.full(n, np.nan) for k in (
+        "base_x_ft", "base_y_ft", "base_z_ft", "range_ft", "nl_x", "nl_y", "nl_z", "ne_x",
+        "ne_y", "ne_z", "sig_nl_rad", "sig_ne_rad", "yb_x", "yb_y", "yb_z")}
+    sig_cols = ["sig_" + c for c in ELLIPSE]
+    sig_in = ["sig_in_" + c for c in ELLIPSE]
+    have_inner = all(c in meas for c in INNER)
+    for i, row in enumerate(meas.itertuples(index=False)):
+        r = row._asdict()
+        e = np.array([r[c] for c in ELLIPSE], float)
+        if not np.all(np.isfinite(e)) or e[3] <= 0:
+            continue
+        sols = _pose(cam, e, R_out)
+        if not sols:
+            continue
+        # Pick the candidate the light agrees with (the light's axis is unambiguous).
+        light = np.array([r.get("light_x_px", np.nan), r.get("light_y_px", np.nan)], float)
+        nl = None
+        if np.all(np.isfinite(light)):
+            cands = [(c, nn, light_axis(cam, c, light, L)) for c, nn in sols]
+            cands = [x for x in cands if x[2] is not None]
+            if cands:
+                c, n0, nl = min(cands, key=lambda x: _angle(x[1], x[2]))
+        if nl is None:
+            c, n0 = sols[0]  # ambiguous without the light; the ellipse estimate stays unused
+        ref = nl if nl is not None else n0
+        se = np.array([r.get(s, np.nan) for s in sig_cols], float)
+        _, ne, sne = _ellipse_normal(cam, e, se, R_out, ref)
+        if have_inner:
+            ei = np.array([r[c] for c in INNER], float)
+            if np.all(np.isfinite(ei)) and ei[3] > 0:
+                si = np.array([r.get(s, np.nan) for s in sig_in], float)
+                _, ni, sni = _ellipse_normal(cam, ei, si, R_in, ref)
+                if ni is not None and ne is not None and np.isfinite(sni) and sni > 0:
+                    w1, w2 = 1 / sne**2, 1 / sni**2
+                    ne = (w1 * ne + w2 * ni) / np.linalg.norm(w1 * ne + w2 * ni)
+                    sne = 1 / math.sqrt(w1 + w2)
+        rng = float(np.linalg.norm(c - cam.C))
+        out["base_x_ft"][i], out["base_y_ft"][i], out["base_z_ft"][i] = c
+        out["range_ft"][i] = rng
+        if nl is not None:
+            out["nl_x"][i], out["nl_y"][i], out["nl_z"][i] = nl
+            sl = math.hypot(r.get("sig_light_px", 0.05), math.hypot(se[0], se[1]))
+            out["sig_nl_rad"][i] = sl * rng / (cam.f_px * L)
+        if ne is not None:
+            out["ne_x"][i], out["ne_y"][i], out["ne_z"][i] = ne
+            out["sig_ne_rad"][i] = sne
+        fid = r.get("fid_deg", np.nan)
+        axis = nl if nl is not None else ne
+        if np.isfinite(fid) and axis is not None:
+            c_img = cam.project(c)
+            step = 0.5 * e[2] * np.array([math.cos(math.radians(fid)),
+                                          math.sin(math.radians(fid))])
+            P = plane_point(cam, c_img + step, c, axis)
+            if P is not None:
+                y = P - c
+                y -= (y @ axis) * axis
+                y /= np.linalg.norm(y)
+                out["yb_x"][i], out["yb_y"][i], out["yb_z"][i] = y
+    return meas.assign(**out)
+
+
+def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
+    """Local cubic fit derivative over uniform-ish samples (Savitzky-Golay on the index)."""
+    n = len(t)
+    if n < 7:
+        return np.gradient(x, t) if n > 1 else np.full(n, np.nan)
+    dt = np.median(np.diff(t))
+    w = int(round(window_s / dt)) | 1
+    w = max(7, min(w, n - (1 - n % 2)))
+    dx = savgol_filter(x, w, 3, deriv=1, delta=dt, mode="interp")
+    return dx
+
+
+def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25
+                       ) -> pd.DataFrame:
+    """alpha_light/ellipse/t (deg), sigma_alpha_deg, phase_deg, roll_deg against the c.g.'s
+    3-D velocity. Frames without a base centre or time are left NaN."""
+    d_cg = model.cg_to_base_ft
+    ok = np.isfinite(att.base_x_ft.to_numpy()) & np.isfinite(att.t_s.to_numpy())
+    nl = att[["nl_x", "nl_y", "nl_z"]].to_numpy()
+    ne = att[["ne_x", "ne_y", "ne_z"]].to_numpy()
+    sl, se = att.sig_nl_rad.to_numpy(), att.sig_ne_rad.to_numpy()
+    wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
+    we = np.where(np.isfinite(se) & np.all(np.isfinite(ne), 1), 1 / np.maximum(se, 1e-9)**2, 0.0)
+    comb = np.nan_to_num(nl) * wl[:, None] + np.nan_to_num(ne) * we[:, None]
+    norm = np.linalg.norm(comb, axis=1, keepdims=True)
+    xb = np.where(norm > 0, comb / np.where(norm > 0, norm, 1), np.nan)
+    sig = np.where(wl + we > 0, 1 / np.sqrt(np.maximum(wl + we, 1e-30)), np.nan)
+    base = att[["base_x_ft", "base_y_ft", "base_z_ft"]].to_numpy()
+    cg = base + d_cg * np.where(np.isfinite(xb), xb, np.array([0, 0, -1.0]))
+    v = np.full_like(cg, np.nan)
+    idx = np.flatnonzero(ok)
+    if len(idx) >= 2:
+        t = att.t_s.to_numpy()[idx]
+        # split at gaps so the derivative never spans missing stretches
+        cuts = np.flatnonzero(np.diff(t) > 0.1) + 1
+        for seg in np.split(np.arange(len(idx)), cuts):
+            if len(seg) < 2:
+                continue
+            for j in range(3):
+                v[idx[seg], j] = _smooth_derivative(t[seg], cg[idx[seg], j], window_s)
+    vhat = v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    def alpha_phase(n):
+        c = np.einsum("ij,ij->i", n, vhat)
+        perp = n - c[:, None] * vhat
+        return (np.degrees(np.arctan2(np.linalg.norm(perp, axis=1), c)),
+                np.degrees(np.arctan2(perp[:, 1], perp[:, 0])))
+
+    a_l, _ = alpha_phase(nl)
+    a_e, _ = alpha_phase(ne)
+    a_t, ph = alpha_phase(xb)
+    yb = att[["yb_x", "yb_y", "yb_z"]].to_numpy()
+    Rm = np.stack([xb, yb, np.cross(xb, yb)], axis=-1)
+    with np.errstate(invalid="ignore"):
+        roll = np.degrees(roll_angle(np.nan_to_num(Rm)))
+    roll[~np.all(np.isfinite(yb), 1) | ~np.all(np.isfinite(xb), 1)] = np.nan
+    return att.assign(cg_vx_fps=v[:, 0], cg_vy_fps=v[:, 1], cg_vz_fps=v[:, 2],
+                      alpha_light_deg=a_l, alpha_ellipse_deg=a_e, alpha_t_deg=a_t,
+                      sigma_alpha_deg=np.degrees(sig), phase_deg=ph, roll_deg=roll)
