@@ -80,11 +80,17 @@ class FrameSource:
         return len(self.numbers)
 
     def __iter__(self) -> Iterator[Frame]:
+        return self.iter_numbers(None)
+
+    def iter_numbers(self, wanted: set[int] | None) -> Iterator[Frame]:
+        """Frames in order; only those numbered in `wanted` when given (image sequences)."""
         if self.video:
             yield from self._video()
             return
         shape = None
         for k, f in zip(self.numbers, self.files):
+            if wanted is not None and k not in wanted:
+                continue
             try:
                 if f.stat().st_size == 0:
                     yield Frame(k, None, "empty file")

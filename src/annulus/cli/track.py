@@ -1,0 +1,87 @@
+"""annulus-track: one camera's clip to alpha_t, phase and roll per frame (CSV)."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import sys
+from pathlib import Path
+
+from annulus.cli.common import guarded
+from annulus.errors import InputError
+from annulus.footage.atomic import write_text
+from annulus.footage.manifest import read_manifest
+from annulus.footage.sidecar import camera_for_clip
+from annulus.world.registry import Model, camera_profiles, model
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):
+        raise InputError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="annulus-track", description=__doc__)
+    p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif + camera.toml) or video")
+    p.add_argument("--camera", choices=sorted(camera_profiles()),
+                   help="camera profile; checked against the clip's camera.toml")
+    p.add_argument("--model", help="model id (default: from the drop manifest naming the clip)")
+    p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--rerun", metavar="RRD", help="write a rerun recording")
+    p.add_argument("--workers", type=int, default=1)
+    return p
+
+
+def model_for_clip(clip: Path, model_id: str | None) -> Model:
+    """--model, else the model of a manifest up to two folders above that names this clip."""
+    if model_id:
+        return model(model_id)
+    clip = clip.resolve()
+    for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
+        for mf in sorted(folder.glob("*.toml")):
+            try:
+                m = read_manifest(mf, check_clips=False)
+            except InputError:
+                continue
+            if any((m.folder / c).resolve() == clip for c in (*m.top, *m.side)):
+                return m.model
+    raise InputError("no drop manifest names this clip: give --model", clip)
+
+
+@guarded("annulus-track")
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    if a.workers < 1:
+        raise InputError("must be >= 1", field="--workers")
+    clip = Path(a.clip)
+    if not clip.exists():
+        raise InputError("clip not found", clip)
+    spec = camera_for_clip(clip if clip.is_dir() else clip.parent, a.camera)
+    if spec.kind != "top":
+        raise InputError(f"profile {spec.profile!r} is a side camera: side-camera reading "
+                         "is not built yet", clip)
+    m = model_for_clip(clip, a.model)
+    from annulus.track.run import track_clip
+
+    res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun))
+    for n in res.notes:
+        print(f"annulus-track: note: {n}", file=sys.stderr)
+    buf = io.StringIO()
+    res.table.to_csv(buf, index=False, float_format="%.6g", lineterminator="\n")
+    if a.out:
+        write_text(a.out, buf.getvalue())
+    else:
+        sys.stdout.write(buf.getvalue())
+    if a.rerun:
+        from annulus.viz import recording as rec_mod
+
+        rec = rec_mod.new_recording("annulus-track")
+        rec_mod.save(rec, a.rerun, rec_mod.track_blueprint([spec.profile]))
+        for row, jp in zip(res.table.to_dict("records"), jpegs):
+            rec_mod.log_frame(rec, spec.profile, row["t_s"], jp,
+                              row if row["status"] in ("ok", "partial") else None)
+        rec_mod.log_track_series(rec, res.table, spec.profile)
+        rec.flush()
+    counts = res.table.status.value_counts().to_dict()
+    print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
+    return 0

@@ -1,0 +1,55 @@
+"""Reading the marks in a frame: the timing box in the margin and the release lamp."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def box_level(image: np.ndarray, box: tuple[int, int, int, int]) -> float:
+    """Mean level inside the timing box (x0, y0, x1, y1), shrunk by a pixel to stay clear of
+    its edges."""
+    x0, y0, x1, y1 = box
+    h, w = image.shape
+    x0, x1 = max(0, x0 + 1), min(w, x1 - 1) if x1 - x0 > 2 else min(w, x1)
+    y0, y1 = max(0, y0 + 1), min(h, y1 - 1) if y1 - y0 > 2 else min(h, y1)
+    if x1 <= x0 or y1 <= y0:
+        return float("nan")
+    return float(image[y0:y1, x0:x1].mean())
+
+
+def find_lamp(image: np.ndarray, guess_xy: np.ndarray, search_px: int = 25,
+              picture: tuple[int, int] = (24, 1024)) -> np.ndarray | None:
+    """Refine the release lamp's pixel from a lit frame: the brightest smoothed spot within
+    search_px of where the sidecar's pose puts it."""
+    import cv2
+
+    h, w = image.shape
+    gx, gy = float(guess_xy[0]), float(guess_xy[1])
+    if not (np.isfinite(gx) and np.isfinite(gy)):
+        return None
+    x0, x1 = int(max(picture[0], gx - search_px)), int(min(picture[1], w, gx + search_px + 1))
+    y0, y1 = int(max(0, gy - search_px)), int(min(h, gy + search_px + 1))
+    if x1 - x0 < 5 or y1 - y0 < 5:
+        return None
+    win = cv2.GaussianBlur(np.ascontiguousarray(image[y0:y1, x0:x1]), (0, 0), 1.5)
+    iy, ix = np.unravel_index(int(np.argmax(win)), win.shape)
+    ring = np.median(win)
+    if win[iy, ix] - ring < 10.0:  # no lamp stands out
+        return None
+    return np.array([x0 + ix, y0 + iy], float)
+
+
+def lamp_level(image: np.ndarray, xy: np.ndarray | None, r: int = 3) -> float:
+    """Lamp light: mean of a (2r+1)² window at xy minus the median of the ring around it."""
+    if xy is None:
+        return float("nan")
+    h, w = image.shape
+    x, y = int(round(xy[0])), int(round(xy[1]))
+    R = 3 * r
+    if not (R <= x < w - R and R <= y < h - R):
+        return float("nan")
+    win = image[y - R:y + R + 1, x - R:x + R + 1]
+    core = win[R - r:R + r + 1, R - r:R + r + 1]
+    mask = np.ones(win.shape, bool)
+    mask[R - 2 * r:R + 2 * r + 1, R - 2 * r:R + 2 * r + 1] = False
+    return float(core.mean() - np.median(win[mask]))

@@ -1,0 +1,178 @@
+"""One camera's clip, read once in film-frame order, to the per-frame track table.
+
+Stages: frames -> image measurements and mark levels (per frame, in workers) -> the camera's
+clock (timing and release lamps) -> status per frame -> perspective geometry -> table.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from annulus.errors import InputError
+from annulus.footage.frames import Frame, FrameSource
+from annulus.geometry.camera import Camera
+from annulus.track import marks
+from annulus.track.clock import Clock, fit_clock
+from annulus.track.geometry import flight_path_angles, frame_attitude
+from annulus.world.registry import CameraSpec, Model
+
+COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_deg",
+           "light_x_px", "light_y_px", "range_ft", "alpha_light_deg", "alpha_ellipse_deg",
+           "alpha_t_deg", "sigma_alpha_deg", "phase_deg", "roll_deg"]
+STATUSES = ("ok", "partial", "no_model", "no_light", "damaged", "release_segment")
+
+
+@dataclass(frozen=True)
+class ClipTrack:
+    table: pd.DataFrame
+    clock: Clock | None
+    spec: CameraSpec
+    notes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Job:
+    path: str
+    numbers: tuple[int, ...]
+    spec: CameraSpec
+    lamp_xy: tuple[float, float] | None
+    jpeg: bool
+
+
+def _measure(frame: Frame, job: _Job, prior):
+    """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
+    from annulus.track.measure import measure_top  # the image readers
+
+    row: dict = {"frame": frame.number, "problem": frame.problem}
+    img = frame.image
+    if img is None:
+        row["status2d"] = "damaged"
+        return row, None, b""
+    row["box_level"] = marks.box_level(img, job.spec.marks.timing_lamp_box_px)
+    lamp = None if job.lamp_xy is None else np.asarray(job.lamp_xy)
+    row["lamp_level"] = marks.lamp_level(img, lamp)
+    cols, status, prior = measure_top(img, job.spec.intrinsics.picture_columns, prior)
+    row.update(cols)
+    row["status2d"] = status
+    jpeg = b""
+    if job.jpeg:
+        from annulus.viz.recording import encode_frame
+        jpeg = encode_frame(img)
+    return row, prior, jpeg
+
+
+def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
+    src = FrameSource(job.path)
+    wanted = set(job.numbers)
+    prior = None
+    out = []
+    for fr in src.iter_numbers(wanted):
+        row, prior, jpeg = _measure(fr, job, prior)
+        out.append((row, jpeg))
+    return out
+
+
+def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
+              progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
+    """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
+    src = FrameSource(path)
+    numbers = list(src.numbers)
+    cam = Camera.from_spec(spec)
+    # The first frame (before release: the lamp is lit) fixes the release lamp's pixel.
+    it = iter(src)
+    first = next(it)
+    guess = cam.project(np.asarray(spec.marks.release_lamp_ft, float))
+    lamp_xy = None
+    if first.image is not None:
+        lamp_xy = marks.find_lamp(first.image, guess, picture=spec.intrinsics.picture_columns)
+    job0 = _Job(str(path), (), spec, None if lamp_xy is None else tuple(lamp_xy), jpeg)
+    row0, prior, jpeg0 = _measure(first, job0, None)
+    rows, jpegs = [row0], [jpeg0]
+    rest = numbers[1:]
+    if src.video or workers <= 1 or len(rest) < 4 * workers:
+        for i, fr in enumerate(it):
+            row, prior, jp = _measure(fr, job0, prior)
+            rows.append(row)
+            jpegs.append(jp)
+            if progress and i % 200 == 0:
+                print(f"\r{Path(path).name}: frame {fr.number} ({i + 2}/{len(numbers)})",
+                      end="", file=sys.stderr)
+    else:
+        chunks = np.array_split(np.asarray(rest), workers * 4)
+        jobs = [_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg)
+                for c in chunks if len(c)]
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers) as pool:
+            for i, res in enumerate(pool.imap(_run_job, jobs)):
+                for row, jp in res:
+                    rows.append(row)
+                    jpegs.append(jp)
+                if progress:
+                    print(f"\r{Path(path).name}: {i + 1}/{len(jobs)} chunks", end="",
+                          file=sys.stderr)
+    if progress:
+        print(file=sys.stderr)
+    return pd.DataFrame(rows), jpegs
+
+
+def _segments(frames: np.ndarray) -> np.ndarray:
+    """Index of the scanned segment each frame belongs to (split at gaps in numbering)."""
+    gaps = np.diff(frames) > 1
+    return np.concatenate([[0], np.cumsum(gaps)])
+
+
+def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack:
+    """Clock, status and geometry for one clip's raw measurements."""
+    notes = []
+    raw = raw.sort_values("frame").reset_index(drop=True)
+    frames = raw.frame.to_numpy()
+    good = raw.status2d.to_numpy() != "damaged"
+    for col in ("box_level", "lamp_level"):
+        if col not in raw:
+            raw[col] = np.nan
+    usable = good & np.isfinite(raw.box_level.to_numpy())
+    clock = fit_clock(frames[usable], raw.box_level.to_numpy()[usable],
+                      np.nan_to_num(raw.lamp_level.to_numpy()[usable]),
+                      spec.intrinsics.nominal_fps, spec.marks.timing_period_s,
+                      spec.marks.timing_pulse_s)
+    if clock is None:
+        notes.append("no timing-lamp pulses: frame times from the nominal rate, t = 0 unknown")
+        t = (frames - frames[0]) / spec.intrinsics.nominal_fps
+    else:
+        t = clock.t(frames)
+        if not math.isfinite(clock.release_lamp_t_s):
+            notes.append("release lamp not seen: t = 0 taken from the pulse nearest the start")
+    seg = _segments(frames)
+    status = raw.status2d.to_numpy().astype(object)
+    if clock is not None:
+        for s in np.unique(seg):
+            ts = t[seg == s]
+            if ts.min() <= 0.0 <= ts.max() or ts.max() < 0.75:
+                status[(seg == s) & (status != "damaged")] = "release_segment"
+    raw = raw.assign(t_s=t, status=status)
+    use = raw.status.isin(["ok", "partial"]).to_numpy()
+    cam = Camera.from_spec(spec)
+    geo = flight_path_angles(frame_attitude(raw[use].reset_index(drop=True), cam, model), model)
+    table = raw.drop(columns=["status2d"]).merge(
+        geo[["frame"] + [c for c in geo.columns if c not in raw.columns]], on="frame", how="left")
+    for c in COLUMNS:
+        if c not in table:
+            table[c] = np.nan
+    table = table[COLUMNS + [c for c in table.columns if c not in COLUMNS]]
+    return ClipTrack(table, clock, spec, tuple(notes))
+
+
+def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,
+               jpeg: bool = False, progress: bool = True) -> tuple[ClipTrack, list[bytes]]:
+    raw, jpegs = read_clip(path, spec, workers, jpeg, progress)
+    if raw.empty:
+        raise InputError("no frames", path)
+    order = np.argsort(raw.frame.to_numpy(), kind="stable")
+    return analyse_clip(raw, spec, model), [jpegs[i] for i in order]
