@@ -1,0 +1,65 @@
+"""Tracker accuracy against the renderer's truth, by camera and by range bin.
+
+    python benchmarks/track_accuracy.py [--defects random|max|none] [--window 2:8.4]
+        [--cameras mitchel10,mitchel6,...] [--out /tmp/annulus-acc] [--effect NAME]
+
+Renders drop 16's description (effect replaced by --effect, default none) for the cameras and
+window, tracks each clip, and prints the errors issue 3 bounds: alpha_t RMS (10-in <= 0.10 deg,
+6-in <= 0.18 deg), phase RMS where alpha_t >= 3 deg (<= 2 deg), range (<= 0.5%), roll rate
+(<= 0.2%), frame time (release <= 2 ms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+
+from annulus.footage.sidecar import read_sidecar
+from annulus.synth.description import load_description
+from annulus.synth.drop import plan_drop, render_drop
+from annulus.track.accuracy import compare
+from annulus.track.run import track_clip
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--defects", default="random", choices=["random", "max", "none"])
+    p.add_argument("--window", default="2:8.4")
+    p.add_argument("--cameras", default="mitchel10,milliken10,mitchel6,milliken6")
+    p.add_argument("--effect", default="none")
+    p.add_argument("--seed", type=int, default=16)
+    p.add_argument("--out", default="/tmp/annulus-acc")
+    p.add_argument("--workers", type=int, default=2)
+    a = p.parse_args()
+    desc = load_description(ROOT / "pipelines" / "drop16.toml")
+    desc = replace(desc, effect=a.effect, effect_params=(), seed=a.seed).with_film(
+        defects=a.defects)
+    t0, t1 = (float(x) for x in a.window.split(":"))
+    cams = a.cameras.split(",")
+    out = Path(a.out)
+    start = time.time()
+    render_drop(plan_drop(desc, cams, (t0, t1)), out, workers=a.workers, progress=False)
+    print(f"rendered {len(cams)} cameras, window {t0}-{t1} s, defects {a.defects} "
+          f"in {time.time() - start:.0f} s")
+    rows = []
+    for cam in cams:
+        clip = out / "clips" / cam
+        res, _ = track_clip(clip, read_sidecar(clip), desc.model, workers=a.workers,
+                            progress=False)
+        truth = pd.read_csv(out / "truth" / f"{cam}.csv")
+        c = compare(res.table, truth)
+        rows.append({"camera": cam, **{k: v for k, v in c.items() if k != "alpha_rms_by_range"}})
+        print(f"{cam}: " + ", ".join(f"{k} {v[1]:.3f} deg (n={v[0]})"
+                                     for k, v in c["alpha_rms_by_range"].items()))
+    pd.set_option("display.width", 200)
+    print(pd.DataFrame(rows).set_index("camera").round(4).T.to_string())
+
+
+if __name__ == "__main__":
+    main()
