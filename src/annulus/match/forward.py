@@ -1,0 +1,197 @@
+"""The forward model of simulation matching: fit parameters -> simulated complex yaw.
+
+The observable is the complex yaw ξ = α_t exp(i·phase) (deg), the paper's ξ of Eq. (1) seen
+in the building frame: its two components are what the light-in-annulus measurement gives,
+so residuals taken on them have no phase wrap and stay well behaved as α_t -> 0.
+
+Internal parameters (`NAMES`) are Cartesian so that the least-squares problem has no
+coordinate singularity at zero tilt or zero coning:
+
+- ``Cdyn``, ``Cmalpha``, ``CLalpha``: aerodynamic coefficients, per rad;
+- ``alpha0_x_deg``, ``alpha0_y_deg``: the release tilt, alpha0·(cos phase0, sin phase0);
+- ``cone_x_deg``, ``cone_y_deg``: the release coning (the K1 initial condition of Eq. (1)),
+  cone·(cos cone_az, sin cone_az).
+
+The roll rate ``p_rps`` is held at its measured value, but its measurement error is carried
+through the covariance (it sets P in Eq. (1), hence the precession rate that fixes C_mα).
+Everything else (C_D, the inertias, the air) is held at the model's and the building's values.
+
+The fit integrates with a 2-ms step (`FIT_DT_S`), twice the simulator's default: the complex
+yaw differs from the 1-ms run by under 1e-6 deg, far below the measurement noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from annulus.errors import InputError
+from annulus.physics.observables import attitude_angles
+from annulus.physics.sixdof import SimParams, simulate
+from annulus.world.registry import Model
+from annulus.world.registry import model as lookup_model
+
+COEFFS = ("Cdyn", "Cmalpha", "CLalpha")
+ICS = ("alpha0_x_deg", "alpha0_y_deg", "cone_x_deg", "cone_y_deg")
+NAMES = COEFFS + ICS
+CARRIED = NAMES + ("p_rps",)   # parameters whose uncertainty the covariance carries
+FIT_DT_S = 2.0e-3
+# Forward-difference steps for the Jacobian: small against the parameters' own scale, large
+# against the integrator's rounding (the responses are smooth on this scale).
+STEPS = {"Cdyn": 1e-3, "Cmalpha": 1e-4, "CLalpha": 2e-3, "alpha0_x_deg": 0.01,
+         "alpha0_y_deg": 0.01, "cone_x_deg": 0.01, "cone_y_deg": 0.01, "p_rps": 1e-3}
+REQUIRED = ("t_s", "alpha_t_deg", "phase_deg", "sigma_alpha_deg")
+
+
+@dataclass(frozen=True)
+class DropData:
+    """One drop's complex-yaw history prepared for fitting.
+
+    Attributes
+    ----------
+    model : Model
+    p_rps : float
+        Roll rate held fixed in the simulation (the measured one).
+    t_s : ndarray
+        Frame times after release.
+    xi_deg : ndarray of complex
+        Measured complex yaw α_t exp(i·phase), deg.
+    sigma_deg : ndarray
+        One-sigma error of each component of ξ, deg.
+    speed_fps : ndarray or None
+        Measured speed, if the track has it (used only for starting values).
+    p_sigma_rps : float
+        One-sigma error of `p_rps` (0: exact).
+    """
+
+    model: Model
+    p_rps: float
+    t_s: np.ndarray
+    xi_deg: np.ndarray
+    sigma_deg: np.ndarray
+    speed_fps: np.ndarray | None = None
+    p_sigma_rps: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return len(self.t_s)
+
+    @classmethod
+    def from_track(cls, track: pd.DataFrame, model: str | Model, p_rps: float | None = None,
+                   p_sigma_rps: float | None = None) -> DropData:
+        """Take a fused track table (columns t_s, alpha_t_deg, phase_deg, sigma_alpha_deg,
+        optionally p_rps and speed_fps). Rows with a missing or non-positive sigma are dropped.
+
+        `p_rps` defaults to the median of the track's p_rps column, with the median's standard
+        error (1.25 s/√n) as its sigma; a given `p_rps` is exact unless `p_sigma_rps` says
+        otherwise."""
+        m = lookup_model(model) if isinstance(model, str) else model
+        missing = [c for c in REQUIRED if c not in track.columns]
+        if missing:
+            raise InputError(f"track lacks column(s) {', '.join(missing)}", field="track")
+        ok = np.isfinite(track[list(REQUIRED)].to_numpy(float)).all(axis=1)
+        ok &= track["sigma_alpha_deg"].to_numpy(float) > 0
+        tr = track.loc[ok].sort_values("t_s")
+        if len(tr) < 20:
+            raise InputError(f"track has {len(tr)} usable frames, need at least 20",
+                             field="track")
+        if p_rps is None:
+            if "p_rps" not in tr.columns or not np.isfinite(tr["p_rps"]).any():
+                raise InputError("no roll rate: give p_rps or a p_rps column", field="p_rps")
+            pc = tr["p_rps"].to_numpy(float)
+            pc = pc[np.isfinite(pc)]
+            p_rps = float(np.median(pc))
+            if p_sigma_rps is None:
+                p_sigma_rps = 1.2533 * float(np.std(pc)) / np.sqrt(len(pc))
+        a = np.radians(tr["alpha_t_deg"].to_numpy(float))
+        f = np.radians(tr["phase_deg"].to_numpy(float))
+        xi = np.degrees(a) * np.exp(1j * f)
+        speed = tr["speed_fps"].to_numpy(float) if "speed_fps" in tr.columns else None
+        return cls(m, float(p_rps), tr["t_s"].to_numpy(float), xi,
+                   tr["sigma_alpha_deg"].to_numpy(float), speed, float(p_sigma_rps or 0.0))
+
+
+def polar(x: float, y: float) -> tuple[float, float]:
+    """(x, y) in deg -> (magnitude deg, azimuth deg in [0, 360))."""
+    r = math.hypot(x, y)
+    return r, (math.degrees(math.atan2(y, x)) % 360.0) if r > 0 else 0.0
+
+
+def sim_params(m: Model, p_rps: float, theta: dict[str, float], t_end_s: float,
+               dt_s: float = FIT_DT_S) -> SimParams:
+    """The simulator's parameters for internal parameter values `theta` (all of NAMES; a
+    ``p_rps`` entry overrides the argument)."""
+    a0, f0 = polar(theta["alpha0_x_deg"], theta["alpha0_y_deg"])
+    c, caz = polar(theta["cone_x_deg"], theta["cone_y_deg"])
+    if c < 1e-7:  # below this the coning direction is numerically undefined; K1 is nil anyway
+        c = 0.0
+    return SimParams(m, theta.get("p_rps", p_rps), theta["Cdyn"], Cmalpha=theta["Cmalpha"],
+                     CLalpha=theta["CLalpha"], alpha0_deg=a0, phase0_deg=f0, cone_deg=c,
+                     cone_az_deg=caz, t_max_s=t_end_s + 0.05, dt_s=dt_s)
+
+
+def simulate_xi(sp: SimParams, t_s: np.ndarray) -> np.ndarray:
+    """Simulated complex yaw (deg) at the given times (run to sp.t_max_s, not stopped at the
+    net: a trial that reaches the net a frame early must not clip the last frames)."""
+    traj = simulate(sp, stop_at_net=False)
+    _, v, R, _ = traj.states_at(t_s)
+    alpha, phase = attitude_angles(R, v - np.asarray(sp.wind_fps))
+    return np.degrees(alpha) * np.exp(1j * phase)
+
+
+def predict(data: DropData, theta: dict[str, float]) -> np.ndarray:
+    """Simulated ξ (deg) at the data's frame times for parameters `theta`."""
+    return simulate_xi(sim_params(data.model, data.p_rps, theta, data.t_s[-1]), data.t_s)
+
+
+def residuals(data: DropData, xi_sim: np.ndarray) -> np.ndarray:
+    """Weighted residuals [Re, Im] of (ξ_obs - ξ_sim)/σ, length 2n."""
+    d = (data.xi_deg - xi_sim) / data.sigma_deg
+    return np.concatenate([d.real, d.imag])
+
+
+def jacobian(data: DropData, theta: dict[str, float], free: list[str],
+             r0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Forward-difference Jacobian of `residuals` with respect to the `free` parameters.
+    Returns (r0, J) with J of shape (2n, len(free))."""
+    if r0 is None:
+        r0 = residuals(data, predict(data, theta))
+    J = np.empty((len(r0), len(free)))
+    for j, name in enumerate(free):
+        th = dict(theta)
+        th[name] += STEPS[name]
+        J[:, j] = (residuals(data, predict(data, th)) - r0) / STEPS[name]
+    return r0, J
+
+
+def solve_ics(data: DropData, coeffs: dict[str, float], nutation: bool = True
+              ) -> tuple[dict[str, float], float]:
+    """Release conditions that best match the data for given coefficients, by superposition.
+
+    The problem is symmetric about the vertical, and for small angles ξ is linear in the
+    complex release tilt A2 = alpha0·exp(i phase0) and coning A1 = cone·exp(i cone_az):
+    ξ ≈ A2 g2(t) + A1 g1(t), with g2, g1 the unit responses (the slow and fast modes of Eq. (1)
+    excited at release). Two simulations and a complex linear least squares give A2, A1.
+
+    Returns
+    -------
+    ics : dict
+        alpha0_x_deg, alpha0_y_deg, cone_x_deg, cone_y_deg.
+    chi2 : float
+        Weighted sum of squares of the superposition's misfit.
+    """
+    base = dict(coeffs, alpha0_x_deg=1.0, alpha0_y_deg=0.0, cone_x_deg=0.0, cone_y_deg=0.0)
+    cols = [predict(data, base)]
+    if nutation:
+        base1 = dict(base, alpha0_x_deg=0.0, cone_x_deg=1.0)
+        cols.append(predict(data, base1))
+    G = np.stack(cols, axis=1) / data.sigma_deg[:, None]
+    b = data.xi_deg / data.sigma_deg
+    A, *_ = np.linalg.lstsq(G, b, rcond=None)
+    chi2 = float(np.sum(np.abs(b - G @ A) ** 2))
+    a1 = A[1] if nutation else 0.0
+    return {"alpha0_x_deg": float(A[0].real), "alpha0_y_deg": float(A[0].imag),
+            "cone_x_deg": float(np.real(a1)), "cone_y_deg": float(np.imag(a1))}, chi2
