@@ -39,13 +39,18 @@ def circle_conic(cam: Camera, centre_B, normal_B, radius_ft: float) -> np.ndarra
 
 
 def conic_to_ellipse(C: np.ndarray) -> tuple[float, float, float, float, float]:
-    """Centre, semi-axes (a >= b) and major-axis angle of an ellipse conic."""
+    """Centre, semi-axes (a >= b) and major-axis angle of an ellipse conic; NaNs when the
+    conic is not a real ellipse."""
     A, B2, Cc = C[0, 0], C[0, 1], C[1, 1]
     D2, E2, F = C[0, 2], C[1, 2], C[2, 2]
     M = np.array([[A, B2], [B2, Cc]])
+    if not np.linalg.det(M) > 0:
+        return (math.nan,) * 5
     ctr = np.linalg.solve(M, -np.array([D2, E2]))
     f0 = F + D2 * ctr[0] + E2 * ctr[1]  # value at the centre
     evals, evecs = np.linalg.eigh(M)
+    if not np.all(-f0 / evals > 0):
+        return (math.nan,) * 5
     ax = np.sqrt(-f0 / evals)  # semi-axis along each eigenvector
     i = int(np.argmax(ax))
     v = evecs[:, i]

@@ -17,26 +17,37 @@ def box_level(image: np.ndarray, box: tuple[int, int, int, int]) -> float:
     return float(image[y0:y1, x0:x1].mean())
 
 
-def find_lamp(image: np.ndarray, guess_xy: np.ndarray, search_px: int = 25,
-              picture: tuple[int, int] = (24, 1024)) -> np.ndarray | None:
-    """Refine the release lamp's pixel from a lit frame: the brightest smoothed spot within
-    search_px of where the sidecar's pose puts it."""
+def _brightest_spot(image: np.ndarray, x0: int, x1: int, y0: int, y1: int
+                    ) -> tuple[np.ndarray, float] | None:
     import cv2
 
-    h, w = image.shape
-    gx, gy = float(guess_xy[0]), float(guess_xy[1])
-    if not (np.isfinite(gx) and np.isfinite(gy)):
-        return None
-    x0, x1 = int(max(picture[0], gx - search_px)), int(min(picture[1], w, gx + search_px + 1))
-    y0, y1 = int(max(0, gy - search_px)), int(min(h, gy + search_px + 1))
     if x1 - x0 < 5 or y1 - y0 < 5:
         return None
-    win = cv2.GaussianBlur(np.ascontiguousarray(image[y0:y1, x0:x1]), (0, 0), 1.5)
-    iy, ix = np.unravel_index(int(np.argmax(win)), win.shape)
-    ring = np.median(win)
-    if win[iy, ix] - ring < 10.0:  # no lamp stands out
-        return None
-    return np.array([x0 + ix, y0 + iy], float)
+    win = np.ascontiguousarray(image[y0:y1, x0:x1], dtype=np.float32)
+    # a small spot against its surroundings: difference of Gaussians
+    dog = cv2.GaussianBlur(win, (0, 0), 1.5) - cv2.GaussianBlur(win, (0, 0), 6.0)
+    iy, ix = np.unravel_index(int(np.argmax(dog)), dog.shape)
+    return np.array([x0 + ix, y0 + iy], float), float(dog[iy, ix])
+
+
+def find_lamp(image: np.ndarray, guess_xy: np.ndarray, search_px: int = 25,
+              picture: tuple[int, int] = (24, 1024), min_contrast: float = 15.0
+              ) -> np.ndarray | None:
+    """The release lamp's pixel in a lit frame: the strongest small bright spot within
+    search_px of where the sidecar's pose puts it, else anywhere in the picture (a camera
+    whose real pose is off its sidecar sees the lamp hundreds of pixels away)."""
+    h, w = image.shape
+    gx, gy = float(guess_xy[0]), float(guess_xy[1])
+    if np.isfinite(gx) and np.isfinite(gy):
+        near = _brightest_spot(image, int(max(picture[0], gx - search_px)),
+                               int(min(picture[1], w, gx + search_px + 1)),
+                               int(max(0, gy - search_px)), int(min(h, gy + search_px + 1)))
+        if near is not None and near[1] >= min_contrast:
+            return near[0]
+    far = _brightest_spot(image, picture[0], min(picture[1], w), 0, h)
+    if far is not None and far[1] >= min_contrast:
+        return far[0]
+    return None
 
 
 def lamp_level(image: np.ndarray, xy: np.ndarray | None, r: int = 3) -> float:

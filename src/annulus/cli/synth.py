@@ -1,0 +1,72 @@
+"""annulus-synth: render a drop description to film footage (clips, sidecars, manifest) with
+its ground truth beside it.
+
+    annulus-synth DESCRIPTION.toml --out DIR [--cameras mitchel10,side356] [--window T0:T1]
+                  [--workers N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from annulus.cli.common import guarded
+from annulus.errors import InputError
+from annulus.synth.description import load_description
+from annulus.synth.drop import default_workers, plan_drop, render_drop
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        raise InputError(message)
+
+
+def parse_window(text: str) -> tuple[float, float]:
+    a, sep, b = text.partition(":")
+    try:
+        t0, t1 = float(a), float(b)
+    except ValueError:
+        raise InputError(f"expected T0:T1 in seconds after release, got {text!r}",
+                         field="--window") from None
+    if not sep or not (math.isfinite(t0) and math.isfinite(t1)) or t1 < t0:
+        raise InputError(f"expected T0:T1 with T0 <= T1, got {text!r}", field="--window")
+    return t0, t1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="annulus-synth", description=__doc__.split("\n\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("description", help="drop description TOML (pipelines/*.toml)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--cameras", help="comma-separated camera profiles (default: all six)")
+    p.add_argument("--window", help="render only the data-segment frames stamped in "
+                   "[T0, T1] s after release (the release segment is always rendered)")
+    p.add_argument("--workers", type=int, default=default_workers(),
+                   help="worker processes (default %(default)s)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    return p
+
+
+@guarded("annulus-synth")
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    if a.workers < 1:
+        raise InputError(f"must be >= 1, got {a.workers}", field="--workers")
+    desc = load_description(a.description)
+    cams = None
+    if a.cameras is not None:
+        cams = list(dict.fromkeys(c.strip() for c in a.cameras.split(",") if c.strip()))
+        if not cams:
+            raise InputError("no camera named", field="--cameras")
+    window = parse_window(a.window) if a.window is not None else None
+    t0 = time.time()
+    plan = plan_drop(desc, cams, window)
+    tables = render_drop(plan, a.out, workers=a.workers, progress=not a.quiet)
+    if not a.quiet:
+        n = sum(len(t) for t in tables.values())
+        per = ", ".join(f"{k} {len(v)}" for k, v in tables.items())
+        print(f"annulus-synth: {desc.id}: {n} frames ({per}) in {time.time() - t0:.1f} s "
+              f"-> {a.out}", file=sys.stderr)
+    return 0
