@@ -1,0 +1,81 @@
+"""Frame sources: numbered PNG and TIFF sequences (8- and 16-bit) with gaps, video files,
+and frames that cannot be read."""
+
+import cv2
+import numpy as np
+import pytest
+
+from annulus.errors import InputError
+from annulus.footage.frames import FrameSource
+
+
+def _img(v, dtype=np.uint8, shape=(48, 64)):
+    return np.full(shape, v, dtype)
+
+
+def test_png_and_tiff_sequences_with_gaps(tmp_path):
+    cv2.imwrite(str(tmp_path / "frame_000007.png"), _img(10))
+    cv2.imwrite(str(tmp_path / "frame_000008.tif"), _img(2570, np.uint16))
+    cv2.imwrite(str(tmp_path / "frame_000120.tiff"), _img(99))
+    (tmp_path / "notes.txt").write_text("not a frame")
+    src = FrameSource(tmp_path)
+    assert src.numbers == [7, 8, 120]
+    frames = list(src)
+    assert [f.number for f in frames] == [7, 8, 120]
+    assert frames[0].image.dtype == np.float32 and frames[0].image.mean() == 10
+    assert frames[1].image.mean() == pytest.approx(10.0) and frames[1].problem == "16-bit"
+
+
+def test_bad_frames_are_values_not_errors(tmp_path):
+    cv2.imwrite(str(tmp_path / "frame_000001.png"), _img(50))
+    (tmp_path / "frame_000002.png").write_bytes(b"")
+    good = cv2.imencode(".png", _img(50))[1].tobytes()
+    (tmp_path / "frame_000003.png").write_bytes(good[: len(good) // 2])
+    cv2.imwrite(str(tmp_path / "frame_000004.png"), _img(50, shape=(40, 64)))
+    cv2.imwrite(str(tmp_path / "frame_000005.png"), _img(60))
+    frames = list(FrameSource(tmp_path))
+    assert [f.image is None for f in frames] == [False, True, True, True, False]
+    assert frames[1].problem == "empty file"
+    assert "differs" in frames[3].problem
+
+
+def test_every_frame_decoded_once_in_order(tmp_path, monkeypatch):
+    for k in (5, 3, 9, 4):
+        cv2.imwrite(str(tmp_path / f"frame_{k:06d}.png"), _img(k))
+    calls = []
+    real = cv2.imread
+    monkeypatch.setattr(cv2, "imread", lambda p, f: calls.append(p) or real(p, f))
+    assert [f.image.mean() for f in FrameSource(tmp_path)] == [3, 4, 5, 9]
+    assert len(calls) == len(set(calls)) == 4
+
+
+@pytest.mark.parametrize("fourcc,ext", [("FFV1", "mkv"), ("MJPG", "avi")])
+def test_video_numbered_from_zero(tmp_path, fourcc, ext):
+    p = tmp_path / f"clip.{ext}"
+    w = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*fourcc), 100, (64, 48), isColor=True)
+    for i in range(6):
+        w.write(cv2.cvtColor(_img(30 * i + 20), cv2.COLOR_GRAY2BGR))
+    w.release()
+    frames = list(FrameSource(p))
+    assert [f.number for f in frames] == list(range(6))
+    assert [f.image.mean() for f in frames] == pytest.approx([30 * i + 20 for i in range(6)],
+                                                              abs=3)
+
+
+@pytest.mark.parametrize("setup,msg", [
+    (lambda d: None, "no frames"),
+    (lambda d: (d / "a.txt").write_text("x"), "no frames"),
+    (lambda d: (cv2.imwrite(str(d / "frame_000001.png"), _img(1)),
+                cv2.imwrite(str(d / "frame_1.png"), _img(1))), "duplicate frame number 1"),
+])
+def test_bad_folders(tmp_path, setup, msg):
+    setup(tmp_path)
+    with pytest.raises(InputError, match=msg):
+        FrameSource(tmp_path)
+
+
+def test_not_a_video(tmp_path):
+    p = tmp_path / "clip.avi"
+    p.write_bytes(b"RIFF nonsense")
+    with pytest.raises(InputError, match="not a readable video"):
+        FrameSource(p)
