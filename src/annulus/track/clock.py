@@ -67,21 +67,32 @@ def _pulse_groups(k: np.ndarray, n: np.ndarray, thr: float = 0.08) -> list[tuple
 
 def release_from_lamp(k: np.ndarray, level: np.ndarray) -> float:
     """Release as a fractional frame number (stamp units) from the release lamp: the lamp's
-    light in the frame spanning release is the fraction of that exposure before t = 0."""
-    n = np.clip(_normalise(level), 0.0, 1.0)
+    light in the frame spanning release is the fraction of that exposure before t = 0.
+
+    Only the first scanned segment is read (the release segment: the lamp lit at its start,
+    dark at its end), so a bright model passing the lamp's pixel later cannot fool it."""
+    k = np.asarray(k, float)
+    level = np.asarray(level, float)
+    cut = np.flatnonzero(np.diff(k) > 1)
+    end = cut[0] + 1 if len(cut) else len(k)
+    k, level = k[:end], level[:end]
+    if len(k) < 6:
+        return float("nan")
+    hi, lo = np.median(level[:3]), np.median(level[-3:])
+    if not hi - lo > 5.0:  # lamp never seen lit, or never dark
+        return float("nan")
+    n = (level - lo) / (hi - lo)
     on = n > 0.5
-    if on.all() or not on.any():
+    # first turn-off that lasts
+    off = np.flatnonzero(on[:-1] & ~on[1:]) + 1
+    off = [i for i in off if not on[i:i + 5].any()]
+    if not off:
         return float("nan")
-    # last frame lit before the lamp stays dark
-    dark_after = np.flatnonzero(on)[-1] + 1
-    if dark_after >= len(k):
-        return float("nan")
-    kl, kd = k[dark_after - 1], k[dark_after]
-    frac = n[dark_after] if 0.02 < n[dark_after] < 0.98 else (
-        n[dark_after - 1] if 0.02 < n[dark_after - 1] < 0.98 else None)
-    if frac is not None:
-        kk = kd if 0.02 < n[dark_after] < 0.98 else kl
-        return float(kk - 0.25 + 0.5 * frac)
+    d = off[0]
+    kl, kd = k[d - 1], k[d]
+    for i in (d, d - 1):  # the frame whose exposure spans release is partly lit
+        if 0.03 < n[i] < 0.97:
+            return float(k[i] - 0.25 + 0.5 * np.clip(n[i], 0, 1))
     return float(0.5 * (kl + 0.25 + kd - 0.25))  # fell in the closed half of the shutter
 
 

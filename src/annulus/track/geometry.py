@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from annulus.geometry.camera import Camera
 from annulus.geometry.circle_pose import circle_poses, light_axis, plane_point
@@ -141,15 +141,49 @@ def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndar
     return dx
 
 
-def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25
-                       ) -> pd.DataFrame:
+def _runs(t: np.ndarray, good: np.ndarray) -> list[np.ndarray]:
+    """Index runs of good samples with no gap longer than 1.5 frame periods."""
+    idx = np.flatnonzero(good)
+    if len(idx) < 2:
+        return [idx] if len(idx) else []
+    dt = np.median(np.diff(t[idx]))
+    cut = np.flatnonzero((np.diff(idx) > 1) | (np.diff(t[idx]) > 1.5 * dt)) + 1
+    return np.split(idx, cut)
+
+
+def smooth_axes(t: np.ndarray, n: np.ndarray, sig: np.ndarray, window_s: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Local cubic (Savitzky-Golay) smoothing of unit-vector series along time, run by run.
+    A cubic over 0.15 s passes the body's fastest motion (nutation, 2-3 Hz) with under 1%
+    loss and cuts white per-frame noise about in half; sigmas shrink by the filter's gain."""
+    n, sig = n.copy(), sig.copy()
+    if window_s <= 0:
+        return n, sig
+    good = np.all(np.isfinite(n), axis=1) & np.isfinite(t)
+    for run in _runs(t, good):
+        dt = np.median(np.diff(t[run])) if len(run) > 1 else 1.0
+        w = min(int(round(window_s / dt)) | 1, len(run) - (1 - len(run) % 2))
+        if w < 7:
+            continue
+        for j in range(3):
+            n[run, j] = savgol_filter(n[run, j], w, 3, mode="interp")
+        n[run] /= np.linalg.norm(n[run], axis=1, keepdims=True)
+        sig[run] *= math.sqrt(np.sum(savgol_coeffs(w, 3) ** 2))
+    return n, sig
+
+
+def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
+                       smooth_s: float = 0.15) -> pd.DataFrame:
     """alpha_light/ellipse/t (deg), sigma_alpha_deg, phase_deg, roll_deg against the c.g.'s
-    3-D velocity. Frames without a base centre or time are left NaN."""
+    3-D velocity. Axis estimates are smoothed over smooth_s (0: per-frame values). Frames
+    without a base centre or time are left NaN."""
     d_cg = model.cg_to_base_ft
     ok = np.isfinite(att.base_x_ft.to_numpy()) & np.isfinite(att.t_s.to_numpy())
-    nl = att[["nl_x", "nl_y", "nl_z"]].to_numpy()
-    ne = att[["ne_x", "ne_y", "ne_z"]].to_numpy()
-    sl, se = att.sig_nl_rad.to_numpy(), att.sig_ne_rad.to_numpy()
+    t_all = att.t_s.to_numpy()
+    nl, sl = smooth_axes(t_all, att[["nl_x", "nl_y", "nl_z"]].to_numpy(),
+                         att.sig_nl_rad.to_numpy(), smooth_s)
+    ne, se = smooth_axes(t_all, att[["ne_x", "ne_y", "ne_z"]].to_numpy(),
+                         att.sig_ne_rad.to_numpy(), smooth_s)
     wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
     we = np.where(np.isfinite(se) & np.all(np.isfinite(ne), 1), 1 / np.maximum(se, 1e-9)**2, 0.0)
     comb = np.nan_to_num(nl) * wl[:, None] + np.nan_to_num(ne) * we[:, None]
