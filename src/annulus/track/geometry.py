@@ -31,7 +31,8 @@ INNER = tuple("in_" + c for c in ELLIPSE)
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> float:
-    return math.atan2(np.linalg.norm(np.cross(u, v)), float(u @ v))
+    c = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+    return math.acos(max(-1.0, min(1.0, c)))
 
 
 def _pose(cam: Camera, e: np.ndarray, radius_ft: float):
@@ -39,23 +40,21 @@ def _pose(cam: Camera, e: np.ndarray, radius_ft: float):
 
 
 def _ellipse_normal(cam, e, sig, radius_ft, ref):
-    """Normal nearest ref from an ellipse, with a 1-sigma angle from the ellipse's sigmas."""
+    """Normal nearest ref from an ellipse, with a 1-sigma angle from the ellipse's sigmas.
+
+    The tilt from the line of sight follows b/a = cos(tilt), so
+    sigma_tilt = sigma(b/a) / sin(tilt), floored where b/a is flat near zero tilt."""
     sols = _pose(cam, e, radius_ft)
     if not sols:
         return None, None, math.inf
     c, n = min(sols, key=lambda s: _angle(s[1], ref))
-    dn2 = 0.0
-    for i in range(5):
-        if not np.isfinite(sig[i]) or sig[i] <= 0:
-            continue
-        ep = e.copy()
-        ep[i] += sig[i]
-        sp = _pose(cam, ep, radius_ft)
-        if sp:
-            dn2 += min(_angle(s[1], n) for s in sp) ** 2
-    # Near zero tilt b/a = cos(tilt) is flat: the linear estimate understates the scatter.
-    floor = math.sqrt(2.0 * max(sig[2], sig[3]) / e[2]) if e[2] > 0 else math.inf
-    return c, n, max(math.sqrt(dn2), 0.5 * floor)
+    a, b = e[2], e[3]
+    sa = sig[2] if np.isfinite(sig[2]) else 0.05
+    sb = sig[3] if np.isfinite(sig[3]) else 0.05
+    s_ratio = math.hypot(sb / a, b * sa / a**2)
+    tilt = math.acos(min(1.0, b / a))
+    floor = math.sqrt(2.0 * s_ratio)
+    return c, n, min(s_ratio / max(math.sin(tilt), 1e-12), floor)
 
 
 def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFrame:
