@@ -128,16 +128,17 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     return meas.assign(**out)
 
 
-def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
-    """Local cubic fit derivative over uniform-ish samples (Savitzky-Golay on the index)."""
+def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float, order: int = 3
+                       ) -> np.ndarray:
+    """Local polynomial fit derivative over uniform-ish samples (Savitzky-Golay on the
+    index); a run shorter than the window is fitted whole."""
     n = len(t)
-    if n < 7:
+    if n < order + 4:
         return np.gradient(x, t) if n > 1 else np.full(n, np.nan)
     dt = np.median(np.diff(t))
     w = int(round(window_s / dt)) | 1
-    w = max(7, min(w, n - (1 - n % 2)))
-    dx = savgol_filter(x, w, 3, deriv=1, delta=dt, mode="interp")
-    return dx
+    w = max(order + 4 | 1, min(w, n - (1 - n % 2)))
+    return savgol_filter(x, w, order, deriv=1, delta=dt, mode="interp")
 
 
 def _runs(t: np.ndarray, good: np.ndarray) -> list[np.ndarray]:
@@ -172,7 +173,7 @@ def smooth_axes(t: np.ndarray, n: np.ndarray, sig: np.ndarray, window_s: float
 
 
 def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
-                       smooth_s: float = 0.15) -> pd.DataFrame:
+                       smooth_s: float = 0.15, window_z_s: float = 1.0) -> pd.DataFrame:
     """alpha_light/ellipse/t (deg), sigma_alpha_deg, phase_deg, roll_deg against the c.g.'s
     3-D velocity. Axis estimates are smoothed over smooth_s (0: per-frame values). Frames
     without a base centre or time are left NaN."""
@@ -200,8 +201,11 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
         for seg in np.split(np.arange(len(idx)), cuts):
             if len(seg) < 2:
                 continue
-            for j in range(3):
-                v[idx[seg], j] = _smooth_derivative(t[seg], cg[idx[seg], j], window_s)
+            # The fall speed changes slowly but its range-based estimate is noisy (size to
+            # 0.2% per frame); the sideways motion turns with the coning, so it gets the
+            # short window.
+            for j, w, o in ((0, window_s, 3), (1, window_s, 3), (2, window_z_s, 2)):
+                v[idx[seg], j] = _smooth_derivative(t[seg], cg[idx[seg], j], w, o)
     vhat = v / np.linalg.norm(v, axis=1, keepdims=True)
 
     def alpha_phase(n):

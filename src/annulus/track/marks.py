@@ -50,6 +50,17 @@ def find_lamp(image: np.ndarray, guess_xy: np.ndarray, search_px: int = 25,
     return None
 
 
+def find_lamp_by_change(lit: np.ndarray, dark: np.ndarray, guess_xy: np.ndarray,
+                        picture: tuple[int, int] = (24, 1024), min_contrast: float = 15.0
+                        ) -> np.ndarray | None:
+    """The release lamp as the small spot that goes dark between a frame before release
+    (`lit`) and one after it (`dark`): the strongest spot of their difference, near the
+    sidecar's guess first, else anywhere. Static bright features (net crossings, a lit
+    patch of wall) cancel; None when the lamp is outside the picture."""
+    diff = np.asarray(lit, np.float32) - np.asarray(dark, np.float32)
+    return find_lamp(diff, guess_xy, picture=picture, min_contrast=min_contrast)
+
+
 def lamp_level(image: np.ndarray, xy: np.ndarray | None, r: int = 3) -> float:
     """Lamp light: mean of a (2r+1)² window at xy minus the median of the ring around it."""
     if xy is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from annulus.track.frame import FrameMeasurement, measure_frame
+from annulus.track.weave import register, unweave
 
 _E = ("cx_px", "cy_px", "a_px", "b_px", "theta_deg")
 
@@ -23,7 +24,57 @@ def measurement_columns(m: FrameMeasurement) -> dict:
     return d
 
 
-def measure_top(image, picture_columns, prior):
-    """(columns, status, prior for the next frame) for one top-camera frame."""
+def _unweave_top(cols: dict, shift, pp) -> dict:
+    """Carry a top frame's positions and angles back to the reference picture."""
+    for x, y in (("cx_px", "cy_px"), ("in_cx_px", "in_cy_px"), ("light_x_px", "light_y_px")):
+        if math.isfinite(cols[x]) and math.isfinite(cols[y]):
+            cols[x], cols[y] = unweave(cols[x], cols[y], shift, pp)
+    for k, period in (("theta_deg", 180.0), ("in_theta_deg", 180.0), ("fid_deg", 360.0)):
+        if math.isfinite(cols[k]):
+            cols[k] = (cols[k] - shift[2]) % period
+    return cols
+
+
+def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0, 376.0),
+                lamp_xy=None):
+    """(columns, status, prior for the next frame) for one top-camera frame, positions
+    carried back through the picture's gate weave when a reference is given."""
     m = measure_frame(image, picture_columns, prior)
-    return measurement_columns(m), m.status, (m if m.outer is not None else None)
+    cols = measurement_columns(m)
+    cols.update(weave_dx_px=math.nan, weave_dy_px=math.nan, weave_deg=math.nan)
+    if ref is not None:
+        avoid = []
+        if lamp_xy is not None:
+            avoid.append((lamp_xy[0] - 15, lamp_xy[0] + 15, lamp_xy[1] - 15, lamp_xy[1] + 15))
+        if math.isfinite(m.cx_px):
+            r = 1.1 * m.a_px + 12
+            avoid.append((m.cx_px - r, m.cx_px + r, m.cy_px - r, m.cy_px + r))
+        shift = register(image, ref, avoid)
+        if shift is not None:
+            cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
+            cols = _unweave_top(cols, shift, principal_point)
+    return cols, m.status, (m if m.outer is not None else None)
+
+
+def measure_side(image, picture_columns, ref, principal_point):
+    """(columns, status) for one side-camera frame: the silhouette (`annulus.track.side`),
+    its centroid carried back through the picture's gate weave when a reference is given
+    (`annulus.track.weave`); the raw centroid stays in cu_raw_px, cv_raw_px."""
+    from annulus.track.side import measure_silhouette
+    from annulus.track.side_weave import WallReference
+    from annulus.track.side_weave import register as register_wall
+
+    s = measure_silhouette(image, picture_columns)
+    cols = s.columns()
+    status = cols.pop("status")
+    cols.update(cu_raw_px=s.cu_px, cv_raw_px=s.cv_px, weave_dx_px=math.nan,
+                weave_dy_px=math.nan, weave_deg=math.nan)
+    if status in ("ok", "partial") and ref is not None:
+        box = (s.left_u_px - 12, s.right_u_px + 12, s.top_v_px - 12, s.bottom_v_px + 12)
+        # the wall's texture is too faint for patch correlation: whole-picture registration
+        shift = register_wall(image, ref, box) if isinstance(ref, WallReference) else \
+            register(image, ref, box)
+        if shift is not None:
+            cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
+            cols["cu_px"], cols["cv_px"] = unweave(s.cu_px, s.cv_px, shift, principal_point)
+    return cols, status

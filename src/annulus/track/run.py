@@ -2,6 +2,8 @@
 
 Stages: frames -> image measurements and mark levels (per frame, in workers) -> the camera's
 clock (timing and release lamps) -> status per frame -> perspective geometry -> table.
+Top cameras measure the base (`measure.measure_top`) and give attitude; side cameras measure
+the silhouette (`measure.measure_side`) and give the c.g.'s position (`annulus.track.side`).
 """
 
 from __future__ import annotations
@@ -44,11 +46,12 @@ class _Job:
     spec: CameraSpec
     lamp_xy: tuple[float, float] | None
     jpeg: bool
+    ref: object | None = None  # the gate-weave reference (track.weave)
 
 
 def _measure(frame: Frame, job: _Job, prior):
     """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
-    from annulus.track.measure import measure_top  # the image readers
+    from annulus.track.measure import measure_side, measure_top  # the image readers
 
     row: dict = {"frame": frame.number, "problem": frame.problem}
     img = frame.image
@@ -58,7 +61,12 @@ def _measure(frame: Frame, job: _Job, prior):
     row["box_level"] = marks.box_level(img, job.spec.marks.timing_lamp_box_px)
     lamp = None if job.lamp_xy is None else np.asarray(job.lamp_xy)
     row["lamp_level"] = marks.lamp_level(img, lamp)
-    cols, status, prior = measure_top(img, job.spec.intrinsics.picture_columns, prior)
+    intr = job.spec.intrinsics
+    if job.spec.kind == "side":
+        cols, status = measure_side(img, intr.picture_columns, job.ref, intr.principal_point_px)
+    else:
+        cols, status, prior = measure_top(img, intr.picture_columns, prior, job.ref,
+                                          intr.principal_point_px, job.lamp_xy)
     row.update(cols)
     row["status2d"] = status
     jpeg = b""
@@ -79,6 +87,22 @@ def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
     return out
 
 
+def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: CameraSpec):
+    """The release lamp's pixel: the spot that goes dark between the first frame and the last
+    frame of the first scanned segment (after release), so that a static bright feature near
+    where the sidecar puts the lamp is not taken for it; the first frame alone if the clip
+    has no later frame of its first segment."""
+    nums = np.asarray(src.numbers)
+    cols = spec.intrinsics.picture_columns
+    if len(nums) > 2 and not src.video:
+        gaps = np.flatnonzero(np.diff(nums) > 1)
+        last = int(nums[gaps[0]] if len(gaps) else nums[-1])
+        dark = next(iter(src.iter_numbers({last})), None)
+        if dark is not None and dark.image is not None and last != nums[0]:
+            return marks.find_lamp_by_change(lit, dark.image, guess, picture=cols)
+    return marks.find_lamp(lit, guess, picture=cols)
+
+
 def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
               progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
     """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
@@ -91,8 +115,16 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
     guess = cam.project(np.asarray(spec.marks.release_lamp_ft, float))
     lamp_xy = None
     if first.image is not None:
-        lamp_xy = marks.find_lamp(first.image, guess, picture=spec.intrinsics.picture_columns)
-    job0 = _Job(str(path), (), spec, None if lamp_xy is None else tuple(lamp_xy), jpeg)
+        lamp_xy = _release_lamp(src, first.image, guess, spec)
+    ref = None
+    if first.image is not None:
+        if spec.kind == "side":
+            from annulus.track.side_weave import reference
+        else:
+            from annulus.track.weave import reference
+        ref = reference(first.image, spec.intrinsics.picture_columns,
+                        spec.intrinsics.principal_point_px)
+    job0 = _Job(str(path), (), spec, None if lamp_xy is None else tuple(lamp_xy), jpeg, ref)
     row0, prior, jpeg0 = _measure(first, job0, None)
     rows, jpegs = [row0], [jpeg0]
     rest = numbers[1:]
@@ -106,7 +138,7 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
                       end="", file=sys.stderr)
     else:
         chunks = np.array_split(np.asarray(rest), workers * 4)
-        jobs = [_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg)
+        jobs = [_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg, ref)
                 for c in chunks if len(c)]
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers) as pool:
@@ -128,8 +160,8 @@ def _segments(frames: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(gaps)])
 
 
-def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack:
-    """Clock, status and geometry for one clip's raw measurements."""
+def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock | None, list]:
+    """The clip's clock from its lamps; adds t_s and status (release_segment set)."""
     notes = []
     raw = raw.sort_values("frame").reset_index(drop=True)
     frames = raw.frame.to_numpy()
@@ -156,17 +188,46 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack
             ts = t[seg == s]
             if ts.min() <= 0.0 <= ts.max() or ts.max() < 0.75:
                 status[(seg == s) & (status != "damaged")] = "release_segment"
-    raw = raw.assign(t_s=t, status=status)
+    return raw.assign(t_s=t, status=status).drop(columns=["status2d"]), clock, notes
+
+
+def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
     use = raw.status.isin(["ok", "partial"]).to_numpy()
     cam = Camera.from_spec(spec)
     geo = flight_path_angles(frame_attitude(raw[use].reset_index(drop=True), cam, model), model)
-    table = raw.drop(columns=["status2d"]).merge(
+    table = raw.merge(
         geo[["frame"] + [c for c in geo.columns if c not in raw.columns]], on="frame", how="left")
     for c in COLUMNS:
         if c not in table:
             table[c] = np.nan
-    table = table[COLUMNS + [c for c in table.columns if c not in COLUMNS]]
-    return ClipTrack(table, clock, spec, tuple(notes))
+    return table[COLUMNS + [c for c in table.columns if c not in COLUMNS]]
+
+
+def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
+    from annulus.track.side import SIDE_COLUMNS, side_geometry
+
+    for c in ("cu_px", "cv_px", "sig_cu_px", "sig_cv_px", "area_px"):
+        if c not in raw:
+            raw[c] = np.nan
+    table = side_geometry(raw, Camera.from_spec(spec), model, spec.intrinsics.picture_columns)
+    for c in SIDE_COLUMNS:
+        if c not in table:
+            table[c] = np.nan
+    return table[SIDE_COLUMNS + [c for c in table.columns if c not in SIDE_COLUMNS]]
+
+
+def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack:
+    """Clock, status and geometry for one clip's raw measurements. Top cameras: the table of
+    `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
+    the plane through the drop line, body axis taken as straight down)."""
+    raw, clock, notes = timeline(raw, spec)
+    if spec.kind == "side":
+        table = _side_geometry(raw, spec, model)
+        if "weave_dy_px" in table and not np.isfinite(table.weave_dy_px).any() and \
+                table.status.isin(["ok", "partial"]).any():
+            notes.append("gate weave not measured (no reference frame): positions uncorrected")
+        return ClipTrack(table, clock, spec, tuple(notes))
+    return ClipTrack(_top_geometry(raw, spec, model), clock, spec, tuple(notes))
 
 
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,
