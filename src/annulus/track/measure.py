@@ -18,6 +18,7 @@ def measurement_columns(m: FrameMeasurement) -> dict:
     d["light_x_px"], d["light_y_px"] = m.light_x_px, m.light_y_px
     d["sig_light_px"] = math.sqrt(0.5 * (m.sigma_light_x_px**2 + m.sigma_light_y_px**2))
     d["light_saturated"] = m.light_saturated
+    d["light_occluded"] = m.light_occluded  # dust on the light: its sigma is widened too
     d["fid_deg"], d["sig_fid_deg"] = m.fiducial_deg, m.sigma_fiducial_deg
     d["edge_blur_px"] = m.edge_blur_px
     d["outer_arc_fraction"] = m.outer_arc_fraction
