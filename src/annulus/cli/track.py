@@ -1,4 +1,5 @@
-"""annulus-track: one camera's clip to alpha_t, phase and roll per frame (CSV)."""
+"""annulus-track: one camera's clip to a per-frame table (CSV): alpha_t, phase and roll for an
+overhead camera, the c.g.'s position for a side camera (and its station's speed)."""
 
 from __future__ import annotations
 
@@ -57,9 +58,6 @@ def main(argv: list[str] | None = None) -> int:
     if not clip.exists():
         raise InputError("clip not found", clip)
     spec = camera_for_clip(clip if clip.is_dir() else clip.parent, a.camera)
-    if spec.kind != "top":
-        raise InputError(f"profile {spec.profile!r} is a side camera: side-camera reading "
-                         "is not built yet", clip)
     m = model_for_clip(clip, a.model)
     from annulus.track.run import track_clip
 
@@ -82,6 +80,15 @@ def main(argv: list[str] | None = None) -> int:
                               row if row["status"] in ("ok", "partial") else None)
         rec_mod.log_track_series(rec, res.table, spec.profile)
         rec.flush()
+    if spec.kind == "side":
+        from annulus.track.side import station
+
+        st = station(res.table, spec.profile)
+        if st is not None:
+            print(f"annulus-track: station at t = {st.t_s:.3f} s: c.g. at z = {st.z_ft:.3f} ft, "
+                  f"speed {st.speed_fps:.3f} +- {st.sigma_speed_fps:.3f} ft/s (c.g. placed in "
+                  "the drop line's plane, axis vertical: annulus-fuse refines both)",
+                  file=sys.stderr)
     counts = res.table.status.value_counts().to_dict()
     print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
     return 0

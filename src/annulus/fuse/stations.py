@@ -1,0 +1,78 @@
+"""Side cameras' stations once the overhead cameras are fused: each side frame's c.g. is
+placed again in the vertical plane through the fused lateral position, with the fused axis
+(`annulus.track.side.side_geometry`), and the pass gives the station's height and speed
+(`annulus.track.side.station`). Without overhead data at the pass the reader's own placement
+(the drop line's plane, axis vertical) stands, with its speed sigma widened to
+`SIDE_SPEED_FLOOR` (the c.g. is up to about a foot off the drop line: 1-3 % in speed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from annulus.fuse.axes import axis_of
+from annulus.geometry.camera import Camera
+from annulus.track.run import ClipTrack
+from annulus.track.side import side_geometry, station
+from annulus.world.registry import WORLD, Model
+
+SIDE_SPEED_FLOOR = 0.02
+
+
+def _interp(grid: np.ndarray, y: np.ndarray):
+    """Linear interpolation on the grid's finite values; None outside them."""
+    ok = np.all(np.isfinite(y), axis=1) if y.ndim == 2 else np.isfinite(y)
+    g, v = grid[ok], y[ok]
+
+    def f(t):
+        if len(g) < 2 or not g[0] <= t <= g[-1]:
+            return None
+        if v.ndim == 2:
+            return np.array([np.interp(t, g, v[:, j]) for j in range(v.shape[1])])
+        return float(np.interp(t, g, v))
+    return f
+
+
+def side_stations(side: dict[str, ClipTrack], model: Model, top, notes: list):
+    """Side clips re-placed with the fused lateral position and axis; their stations."""
+    stations, tracks = {}, {}
+    lateral = axis = None
+    if top is not None:
+        lat_f = _interp(top["grid"], top["lateral"])
+        tilt_f = _interp(top["grid"], top["tilt"])
+
+        def lateral(t):
+            v = lat_f(t)
+            return (WORLD.release_point_ft[0], WORLD.release_point_ft[1]) if v is None else v
+
+        def axis(t):
+            v = tilt_f(t)
+            return np.array([0.0, 0.0, -1.0]) if v is None else axis_of(v[None])[0]
+    for p, ct in side.items():
+        cam = Camera.from_spec(ct.spec)
+        d = ct.table
+        used_top = False
+        if top is not None:
+            live = d[d.status == "ok"].t_s
+            used_top = len(live) > 0 and _interp(top["grid"], top["lateral"])(
+                float(live.median())) is not None
+        if used_top:
+            d = side_geometry(d.drop(columns=[c for c in ("x_ft", "y_ft", "z_ft") if c in d]),
+                              cam, model, ct.spec.intrinsics.picture_columns, lateral, axis)
+        else:
+            notes.append(f"{p}: no top camera saw the model during the pass; c.g. placed in "
+                         "the plane of the drop line with the axis vertical (speed good to "
+                         f"about {100 * SIDE_SPEED_FLOOR:.0f} %)")
+        tracks[p] = ClipTrack(d, ct.clock, ct.spec, ct.notes)
+        st = station(d, p)
+        if st is None:
+            notes.append(f"{p}: too few frames with the whole silhouette for a station")
+            continue
+        if not used_top:
+            st = replace(st, sigma_speed_fps=max(st.sigma_speed_fps,
+                                                 SIDE_SPEED_FLOOR * st.speed_fps),
+                         sigma_z_ft=max(st.sigma_z_ft, 0.5))
+        stations[p] = st
+    return stations, tracks

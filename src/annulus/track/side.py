@@ -1,0 +1,361 @@
+"""Side cameras: the model's dark silhouette against the lit wall, per frame, to the c.g.'s
+position in B, and the speed at the camera's station.
+
+Image stage (`measure_silhouette`, one frame): the wall's level is a smooth surface (a
+quadratic fitted to 8 x 8 block means, dark blocks left out: vignetting is quadratic about the
+principal point); pixels darker than halfway to the silhouette's level (1/6 of the wall's: the
+reflectances are 0.10 and 0.60) form components, and the largest of at least `MIN_AREA_PX` is
+the model (dust specks are smaller, a scratch is not dark enough). Around it the wall is
+fitted again, as a plane on a ring of pixels, and each pixel's coverage is
+(wall - level) / (wall - silhouette). The coverage's sum and first moments give the area and
+centroid; the centroid is exact under lens and motion blur (both keep the mean), and is the
+silhouette's centroid at mid-exposure for uniform motion.
+
+Geometry stage (`side_geometry`, the clip): the centroid of the model's silhouette is not the
+image of its c.g., and under perspective the difference depends on where the body is in the
+picture and how it is tilted. So the c.g. is placed in a vertical plane facing the camera
+(through the drop line by default, or through a lateral position given by the top cameras),
+and moved in that plane until the centroid of its projected outline (clipped to the picture
+where the frame cuts it) equals the measured one (`annulus.geometry.silhouette`). The area
+the model predicts at that depth against the measured area gives an independent depth.
+
+Station stage (`station`): a quadratic fit of the c.g.'s height over the pass gives the
+vertical speed at the pass's middle; the lateral drift across the line of sight adds its part.
+
+Status: ok; partial (the silhouette touches the picture's edge); no_model (nothing found);
+damaged (unreadable, or a black or white splice frame). Pixels: (u, v) = (column, row),
+origin at the centre of pixel (0, 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from annulus.geometry.camera import Camera
+from annulus.geometry.silhouette import clip_rect, moments, outline
+from annulus.world.registry import WORLD, Model
+
+MIN_AREA_PX = 60            # dust specks are at most pi 4^2 ~ 50 px
+BLOCK_PX = 8
+PAD_PX = 8                  # ROI margin around the dark component
+BLUR_REACH_PX = 6           # coverage can be non-zero this far outside the 50 % contour
+SIL_RATIO = WORLD.side_silhouette_reflectance / WORLD.side_wall_reflectance
+SIDE_COLUMNS = ["frame", "t_s", "status", "cu_px", "cv_px", "sig_cu_px", "sig_cv_px",
+                "area_px", "wall_dn", "contrast_dn", "top_v_px", "bottom_v_px", "left_u_px",
+                "right_u_px", "x_ft", "y_ft", "z_ft", "range_ft", "sig_z_ft", "sig_lat_ft",
+                "depth_ft", "depth_area_ft", "cg_u_px", "cg_v_px"]
+
+
+# ---------------------------------------------------------------- image stage
+
+
+def _poly2(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
+    cols = [np.ones_like(u), u, v]
+    if deg >= 2:
+        cols += [u * u, u * v, v * v]
+    return np.column_stack(cols)
+
+
+def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):
+    """Least squares with k-sigma rejection; returns (coefficients, residual sigma)."""
+    keep = np.ones(len(y), bool)
+    c, s = np.zeros(A.shape[1]), math.inf
+    for _ in range(iters):
+        if keep.sum() < A.shape[1] + 2:
+            break
+        c, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
+        r = y - A @ c
+        s = 1.4826 * float(np.median(np.abs(r[keep]))) + 1e-6
+        keep = np.abs(r) < k * s
+    return c, s
+
+
+@dataclass(frozen=True)
+class WallLevel:
+    """Smooth wall level over the picture: a quadratic in (u, v) scaled by 1/size."""
+
+    coef: np.ndarray
+    scale: float
+    u0: int
+
+    def at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Level at picture pixels (u relative to the picture's first column)."""
+        return (_poly2(np.ravel(u) * self.scale, np.ravel(v) * self.scale, 2)
+                @ self.coef).reshape(np.shape(u))
+
+
+def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | None:
+    """The wall's level from 8 x 8 block means of the picture, dark blocks (the model, dark
+    dust) and bright ones (the lamp) left out. Returns (level, block means, block level), or
+    None for a black or white (splice) frame."""
+    h, w = pic.shape
+    hb, wb = h // BLOCK_PX, w // BLOCK_PX
+    blocks = pic[:hb * BLOCK_PX, :wb * BLOCK_PX].reshape(hb, BLOCK_PX, wb, BLOCK_PX).mean((1, 3))
+    med = float(np.median(blocks))
+    if not 30.0 < med < 250.0:
+        return None
+    vb, ub = np.mgrid[0:hb, 0:wb]
+    ub = (ub + 0.5) * BLOCK_PX - 0.5
+    vb = (vb + 0.5) * BLOCK_PX - 0.5
+    sc = 1.0 / max(h, w)
+    ok = np.abs(blocks - med) < 0.15 * med
+    c, _ = _robust_fit(_poly2(ub[ok] * sc, vb[ok] * sc, 2), blocks[ok])
+    lev = WallLevel(c, sc, 0)
+    return lev, blocks, lev.at(ub, vb)
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """One frame's silhouette. Centroid and extremes in full-frame pixels."""
+
+    status: str
+    cu_px: float = math.nan
+    cv_px: float = math.nan
+    sig_cu_px: float = math.nan
+    sig_cv_px: float = math.nan
+    area_px: float = math.nan
+    wall_dn: float = math.nan
+    contrast_dn: float = math.nan
+    top_v_px: float = math.nan
+    bottom_v_px: float = math.nan
+    left_u_px: float = math.nan
+    right_u_px: float = math.nan
+
+    def columns(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _candidates(pic: np.ndarray, lev: WallLevel, blocks: np.ndarray, bl: np.ndarray):
+    """Full-resolution dark components inside windows around dark blocks, largest first."""
+    h, w = pic.shape
+    dark_b = (blocks < 0.85 * bl).astype(np.uint8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(dark_b, connectivity=8)
+    out = []
+    for j in range(1, n):
+        x, y, ww, hh = (int(stats[j, k]) for k in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                   cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        xa, xb = max((x - 2) * BLOCK_PX, 0), min((x + ww + 2) * BLOCK_PX, w)
+        ya, yb = max((y - 2) * BLOCK_PX, 0), min((y + hh + 2) * BLOCK_PX, h)
+        vv, uu = np.mgrid[ya:yb, xa:xb]
+        win = pic[ya:yb, xa:xb]
+        dark = (win < lev.at(uu, vv) * (0.5 * (1.0 + SIL_RATIO))).astype(np.uint8)
+        m, lab2, st2, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
+        if m <= 1:
+            continue
+        i = 1 + int(np.argmax(st2[1:, cv2.CC_STAT_AREA]))
+        out.append((int(st2[i, cv2.CC_STAT_AREA]), xa, ya, lab2 == i))
+    return sorted(out, key=lambda c: -c[0])
+
+
+def measure_silhouette(img: np.ndarray, picture_columns: tuple[int, int]) -> Silhouette:
+    """Find and measure the model's silhouette in one side-camera frame (float DN)."""
+    u0, u1 = picture_columns
+    pic = img[:, u0:u1]
+    h, wpic = pic.shape
+    wl = wall_level(pic)
+    if wl is None:
+        return Silhouette("damaged")
+    lev, blocks, bl = wl
+    cands = _candidates(pic, lev, blocks, bl)
+    if not cands or cands[0][0] < MIN_AREA_PX:
+        return Silhouette("no_model")
+    _, xw, yw, comp = cands[0]
+    rows, cols = np.flatnonzero(comp.any(1)), np.flatnonzero(comp.any(0))
+    x, y = xw + cols[0], yw + rows[0]
+    w, hh = cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1
+    xa, xb = max(x - PAD_PX, 0), min(x + w + PAD_PX, wpic)
+    ya, yb = max(y - PAD_PX, 0), min(y + hh + PAD_PX, h)
+    roi = pic[ya:yb, xa:xb].astype(np.float64)
+    body = np.zeros(roi.shape, np.uint8)
+    body[yw + rows[0] - ya:yw + rows[-1] + 1 - ya, xw + cols[0] - xa:xw + cols[-1] + 1 - xa] = \
+        comp[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+    k = 2 * BLUR_REACH_PX + 1
+    near = cv2.dilate(body, np.ones((k, k), np.uint8)).astype(bool)
+    vv, uu = np.mgrid[ya:yb, xa:xb].astype(float)
+    ring = ~near
+    if ring.sum() < 20:
+        return Silhouette("no_model")
+    wall = lev.at(uu, vv)
+    # the wall under the model: a plane through the ring, relative to the smooth level
+    rel = roi / wall
+    c, s = _robust_fit(_poly2(uu[ring], vv[ring], 1), rel[ring])
+    w_roi = wall * (_poly2(uu.ravel(), vv.ravel(), 1) @ c).reshape(roi.shape)
+    sil = SIL_RATIO * float(w_roi[near].mean())
+    contrast = w_roi - sil
+    cov = np.where(near, np.clip((w_roi - roi) / contrast, -0.5, 1.5), 0.0)
+    area = float(cov.sum())
+    if area < MIN_AREA_PX / 2:
+        return Silhouette("no_model")
+    U, V = uu + u0, vv
+    cu, cv = float((cov * U).sum() / area), float((cov * V).sum() / area)
+    # noise: the ring's scatter (in coverage units) over the pixels summed
+    sc = s * float(np.mean(wall)) / float(contrast.mean())
+    su = sc * math.sqrt(float(((U[near] - cu) ** 2).sum())) / area
+    sv = sc * math.sqrt(float(((V[near] - cv) ** 2).sum())) / area
+    cut = (ya == 0 and near[0].any()) or (yb == h and near[-1].any()) or \
+        (xa == 0 and near[:, 0].any()) or (xb == wpic and near[:, -1].any())
+    rows = np.flatnonzero(body.any(1))
+    cols = np.flatnonzero(body.any(0))
+    return Silhouette("partial" if cut else "ok", cu, cv, su, sv, area,
+                      float(np.mean(w_roi[near])), float(contrast.mean()),
+                      float(ya + rows[0]), float(ya + rows[-1]), float(u0 + xa + cols[0]),
+                      float(u0 + xa + cols[-1]))
+
+
+# ---------------------------------------------------------------- geometry stage
+
+
+def sight_normal(cam: Camera) -> np.ndarray:
+    """Horizontal unit vector along the camera's line of sight."""
+    n = cam.forward.copy()
+    n[2] = 0.0
+    return n / np.linalg.norm(n)
+
+
+def _on_plane(cam: Camera, uv: np.ndarray, n: np.ndarray, p0: np.ndarray) -> np.ndarray:
+    d = cam.rays(uv)
+    s = float(n @ (p0 - cam.C)) / float(n @ d)
+    return cam.C + s * d
+
+
+def _model_centroid(cam, model, P, xb, rect):
+    poly = outline(cam, model, P, xb)
+    if rect is not None:
+        poly = clip_rect(poly, *rect)
+    return moments(poly)
+
+
+def place_cg(cam: Camera, model: Model, cu: float, cv: float, p0: np.ndarray,
+             xb: np.ndarray, rect: tuple[float, float, float, float] | None = None,
+             iters: int = 6) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """The c.g. position in the vertical plane through p0 facing the camera whose outline's
+    centroid is (cu, cv). Returns (position ft, predicted area px, c.g. image point) or None.
+    `rect` (u0, u1, v0, v1) clips the outline as the picture's edge clips the silhouette."""
+    n = sight_normal(cam)
+    g = np.array([cu, cv], float)
+    P = _on_plane(cam, g, n, p0)
+    area = math.nan
+    for _ in range(iters):
+        area, mu, mv = _model_centroid(cam, model, P, xb, rect)
+        if not (area > 0 and math.isfinite(mu)):
+            return None
+        d = np.array([cu - mu, cv - mv])
+        g = g + d
+        P = _on_plane(cam, g, n, p0)
+        if float(np.hypot(*d)) < 1e-4:
+            break
+    area, _, _ = _model_centroid(cam, model, P, xb, rect)
+    return P, area, g
+
+
+def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns,
+                  lateral=None, axis=None) -> pd.DataFrame:
+    """c.g. position in B per frame (x_ft, y_ft, z_ft, range_ft, sig_z_ft, sig_lat_ft,
+    depth_ft, depth_area_ft, cg_u_px, cg_v_px) from the silhouette measurements.
+
+    Parameters
+    ----------
+    meas : DataFrame
+        Rows with status, t_s, cu_px, cv_px, sig_cu_px, sig_cv_px, area_px.
+    lateral : callable t -> (x, y) ft, optional
+        Where the c.g. is horizontally (from the top cameras); default the drop line.
+    axis : callable t -> unit x_b in B, optional
+        The body's axis; default straight down.
+    """
+    u0, u1 = picture_columns
+    rect = (u0 - 0.5, u1 - 0.5, -0.5, cam.height - 0.5)
+    drop = np.array([WORLD.release_point_ft[0], WORLD.release_point_ft[1], 0.0])
+    cols = ("x_ft", "y_ft", "z_ft", "range_ft", "sig_z_ft", "sig_lat_ft", "depth_ft",
+            "depth_area_ft", "cg_u_px", "cg_v_px")
+    out = {c: np.full(len(meas), np.nan) for c in cols}
+    n = sight_normal(cam)
+    for i, r in enumerate(meas.itertuples(index=False)):
+        if r.status not in ("ok", "partial") or not math.isfinite(r.cu_px):
+            continue
+        p0 = drop if lateral is None else np.array([*lateral(r.t_s), 0.0], float)
+        xb = np.array([0.0, 0.0, -1.0]) if axis is None else np.asarray(axis(r.t_s), float)
+        res = place_cg(cam, model, r.cu_px, r.cv_px, p0, xb,
+                       rect if r.status == "partial" else None)
+        if res is None:
+            continue
+        P, area, g = res
+        depth = float(n @ (P - cam.C))
+        scale = depth / cam.f_px
+        out["x_ft"][i], out["y_ft"][i], out["z_ft"][i] = P
+        out["range_ft"][i] = float(np.linalg.norm(P - cam.C))
+        out["sig_z_ft"][i] = r.sig_cv_px * scale
+        out["sig_lat_ft"][i] = r.sig_cu_px * scale
+        out["depth_ft"][i] = depth
+        if r.status == "ok" and r.area_px > 0:
+            out["depth_area_ft"][i] = depth * math.sqrt(area / r.area_px)
+        out["cg_u_px"][i], out["cg_v_px"][i] = g
+    return meas.assign(**out)
+
+
+# ---------------------------------------------------------------- station stage
+
+
+@dataclass(frozen=True)
+class Station:
+    """A side camera's pass: c.g. height and speed at the pass's middle time."""
+
+    profile: str
+    t_s: float
+    z_ft: float
+    sigma_z_ft: float
+    vz_fps: float            # vertical velocity (negative: falling)
+    speed_fps: float         # |v|: vertical and the drift across the line of sight
+    sigma_speed_fps: float
+    depth_ft: float          # camera to the plane the c.g. was placed in
+    depth_area_ft: float     # the same from the silhouette's size (a check)
+    n_frames: int
+    n_rejected: int
+
+
+def _poly_fit(t, y, w, deg):
+    A = np.vander(t, deg + 1, increasing=True)
+    Aw = A * w[:, None]
+    c, *_ = np.linalg.lstsq(Aw, y * w, rcond=None)
+    return c, A
+
+
+def station(table: pd.DataFrame, profile: str = "", min_frames: int = 8) -> Station | None:
+    """Fit the pass's heights (ok frames) with a quadratic in time, 4-sigma rejection; the
+    sigmas are scaled by the residuals' scatter and their frame-to-frame correlation."""
+    d = table[(table.status == "ok") & np.isfinite(table.z_ft) & np.isfinite(table.t_s)]
+    if len(d) < min_frames:
+        return None
+    t = d.t_s.to_numpy()
+    tc = float(np.round(np.mean(t), 4))
+    tt = t - tc
+    z = d.z_ft.to_numpy()
+    sig = np.where(np.isfinite(d.sig_z_ft), d.sig_z_ft, np.nanmedian(d.sig_z_ft)).astype(float)
+    sig = np.maximum(sig, 1e-4)
+    keep = np.ones(len(t), bool)
+    for _ in range(4):
+        c, A = _poly_fit(tt[keep], z[keep], 1 / sig[keep], 2)
+        r = (z - np.vander(tt, 3, increasing=True) @ c) / sig
+        s = max(1.0, float(np.sqrt(np.mean(r[keep] ** 2))))
+        new = np.abs(r) < 4 * s
+        if (new == keep).all():
+            break
+        keep = new
+    A = np.vander(tt[keep], 3, increasing=True) / sig[keep, None]
+    # residuals correlated frame to frame (what is left of gate weave, the wall's texture
+    # under the model) carry less information than their number says
+    rk = r[keep]
+    rho = float(np.clip(np.corrcoef(rk[:-1], rk[1:])[0, 1], 0.0, 0.95)) if len(rk) > 4 else 0.0
+    cov = np.linalg.inv(A.T @ A) * s * s * (1 + rho) / (1 - rho)
+    # drift across the line of sight from the horizontal positions
+    lat = np.column_stack([d.x_ft, d.y_ft])[keep]
+    vh = np.array([np.polyfit(tt[keep], lat[:, j], 1)[0] for j in range(2)])
+    vz = float(c[1])
+    speed = math.sqrt(vz * vz + float(vh @ vh))
+    return Station(profile, tc, float(c[0]), float(math.sqrt(cov[0, 0])), vz, speed,
+                   float(math.sqrt(cov[1, 1])), float(np.nanmedian(d.depth_ft)),
+                   float(np.nanmedian(d.depth_area_ft)), int(keep.sum()), int((~keep).sum()))

@@ -1,0 +1,112 @@
+"""Gate weave of a side camera's picture, read from the wall's faint texture.
+
+A side camera measures speed from the silhouette's image motion over a fraction of a second,
+so a slow 1-px weave (WORLD.md: up to 1.5 px and 0.1 deg, smooth from frame to frame) is a
+speed error of tenths of a percent. The lit wall's texture is weak (under 1 % contrast), too
+weak for phase correlation of small patches, so each frame is registered to the clip's first
+frame (before release, no model in view) as a whole: Gauss-Newton on 4x block-averaged,
+lightly smoothed copies for a shift (dx, dy) and a turn about the principal point, leaving
+out the model's region, bright spots (the release lamp), a scratch's columns and outlying
+pixels (dust). The registration's error is about 0.05-0.1 px on the renderer's walls.
+
+Convention as `annulus.track.weave`: (dx, dy, turn_deg) such that a reference point x appears
+at M x in the frame, M = cv2.getRotationMatrix2D(principal point, turn_deg, 1) + (dx, dy);
+`annulus.track.weave.unweave` carries a measured point back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+DOWN = 4
+SMOOTH_PX = 1.0
+
+
+@dataclass(frozen=True)
+class WallReference:
+    """A downsampled, normalised picture without the model, and its gradients."""
+
+    img: np.ndarray
+    gx: np.ndarray
+    gy: np.ndarray
+    valid: np.ndarray
+    u0: int                       # first picture column (full resolution)
+    centre: tuple[float, float]   # principal point, downsampled coordinates
+
+
+def _down(pic: np.ndarray) -> np.ndarray:
+    h, w = pic.shape
+    d = cv2.resize(pic.astype(np.float32), (w // DOWN, h // DOWN), interpolation=cv2.INTER_AREA)
+    return cv2.GaussianBlur(d, (0, 0), SMOOTH_PX).astype(np.float64)
+
+
+def _to_down(u: float, v: float, u0: int) -> tuple[float, float]:
+    return ((u - u0) - (DOWN - 1) / 2) / DOWN, (v - (DOWN - 1) / 2) / DOWN
+
+
+def reference(img: np.ndarray, picture_columns: tuple[int, int],
+              principal_point: tuple[float, float]) -> WallReference | None:
+    """The registration reference from a frame without the model (bright spots left out)."""
+    u0, u1 = picture_columns
+    d = _down(img[:, u0:u1])
+    med = float(np.median(d))
+    if not 30.0 < med < 250.0:
+        return None
+    d = d / med
+    valid = np.abs(d - 1.0) < 0.12
+    valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    valid[:3], valid[-3:], valid[:, :3], valid[:, -3:] = False, False, False, False
+    gy, gx = np.gradient(d)
+    return WallReference(d, gx, gy, valid, u0, _to_down(*principal_point, u0))
+
+
+def register(img: np.ndarray, ref: WallReference,
+             exclude: tuple[float, float, float, float] | None = None,
+             iters: int = 5) -> tuple[float, float, float] | None:
+    """(dx px, dy px, turn deg) of the frame's picture against the reference.
+
+    `exclude` (u0, u1, v0, v1), full-resolution pixels, is left out (the model)."""
+    u1 = ref.u0 + ref.img.shape[1] * DOWN
+    d = _down(img[:, ref.u0:u1])
+    h, w = d.shape
+    ok = ref.valid.copy()
+    if exclude is not None:
+        a0, b0 = _to_down(exclude[0], exclude[2], ref.u0)
+        a1, b1 = _to_down(exclude[1], exclude[3], ref.u0)
+        ok[max(int(b0) - 2, 0):max(int(b1) + 3, 0), max(int(a0) - 2, 0):max(int(a1) + 3, 0)] = False
+    med = float(np.median(d[ok])) if ok.any() else 0.0
+    if not med > 0:
+        return None
+    d = d / med
+    vv, uu = np.mgrid[0:h, 0:w].astype(float)
+    cx, cy = ref.centre
+    jth = ref.gx * (vv - cy) - ref.gy * (uu - cx)
+    p = np.zeros(3)  # dx, dy (downsampled px), turn (rad)
+    for it in range(iters):
+        M = cv2.getRotationMatrix2D((cx, cy), math.degrees(p[2]), 1.0)
+        M[0, 2] += p[0]
+        M[1, 2] += p[1]
+        warped = cv2.warpAffine(d, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                borderMode=cv2.BORDER_REFLECT)
+        r = warped - ref.img
+        if it == 0:
+            # a scratch: a few columns whose residual stands out all the way down
+            col = np.median(np.where(ok, r, 0.0), axis=0)
+            s = 1.4826 * np.median(np.abs(col - np.median(col))) + 1e-9
+            bad = np.convolve(np.abs(col - np.median(col)) > 4 * s, np.ones(3), "same") > 0
+            ok &= ~bad[None, :]
+        rs = r[ok]
+        s = 1.4826 * float(np.median(np.abs(rs - np.median(rs)))) + 1e-9
+        use = ok & (np.abs(r - np.median(rs)) < 4 * s)
+        A = np.column_stack([ref.gx[use], ref.gy[use], jth[use], np.ones(use.sum())])
+        if len(A) < 100:
+            return None
+        sol, *_ = np.linalg.lstsq(A, -r[use], rcond=None)
+        p += sol[:3]
+        if abs(sol[0]) + abs(sol[1]) < 1e-3:
+            break
+    return float(p[0] * DOWN), float(p[1] * DOWN), math.degrees(p[2])

@@ -1,0 +1,206 @@
+"""Side cameras: the silhouette's outline and moments, the reader on drawn pictures of known
+geometry, and on the project's rendered clips against the renderer's truth (clock, gate
+weave, c.g. height, station speed), through the annulus-track command too."""
+
+import math
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+from annulus.cli.track import main as track_main
+from annulus.footage.sidecar import read_sidecar
+from annulus.geometry.camera import Camera
+from annulus.geometry.silhouette import clip_rect, moments, outline
+from annulus.synth.description import load_description
+from annulus.synth.drop import plan_drop, render_drop
+from annulus.track.run import track_clip
+from annulus.track.side import SIDE_COLUMNS, measure_silhouette, place_cg, side_geometry, station
+from annulus.world.registry import camera_profile, model
+
+ROOT = Path(__file__).resolve().parents[1]
+M3 = model("model3")
+
+
+def test_polygon_moments_and_clipping():
+    sq = np.array([[0, 0], [4, 0], [4, 2], [0, 2]], float)
+    assert moments(sq) == pytest.approx((8.0, 2.0, 1.0))
+    half = clip_rect(sq, -1, 2, -1, 5)
+    assert moments(half) == pytest.approx((4.0, 1.0, 1.0))
+    assert len(clip_rect(sq, 5, 6, 0, 1)) == 0
+
+
+def test_outline_of_an_upright_body_is_symmetric_and_sized():
+    cam = Camera.from_spec(camera_profile("side356"))
+    cg = np.array([0.0, 0.0, 356.0])
+    poly = outline(cam, M3, cg, np.array([0.0, 0.0, -1.0]))
+    _, cu, cv = moments(poly)
+    u_cg, v_cg = cam.project(cg)
+    assert cu == pytest.approx(u_cg, abs=1e-3)      # the view's mirror symmetry
+    width = np.ptp(poly[:, 0])
+    assert width == pytest.approx(cam.f_px * M3.d_ft / 30.0, rel=0.01)
+    # seen edge-on the base plane is the top edge; the wide base pulls the area's centroid
+    # to within a pixel of the c.g. (which lies 0.19 d behind the nose)
+    scale = cam.f_px / 30.0
+    assert poly[:, 1].min() == pytest.approx(v_cg - M3.cg_to_base_ft * scale, abs=0.15)
+    assert 0 < cv - v_cg < 1.5
+
+
+def _draw(cam, cg, xb, v_fps, fps, rng, wall=153.0, grain=3.0, blur=1.0, cut_top=False):
+    """A side frame: the silhouette (coverage averaged over the open shutter) on a vignetted,
+    textured wall, lens blur and grain; 8-bit like a scan."""
+    h, w = cam.height, cam.width
+    S = 8
+    cov = np.zeros((h, w), np.float32)
+    n = 9
+    for k in range(n):
+        P = cg + np.array([0, 0, -v_fps * (k / (n - 1) - 0.5) * 0.5 / fps])
+        poly = outline(cam, M3, P, xb)
+        q = (poly + 0.5) * S - 0.5
+        x0, y0 = int(q[:, 0].min() // S) - 2, int(q[:, 1].min() // S) - 2
+        x1, y1 = int(q[:, 0].max() // S) + 3, int(q[:, 1].max() // S) + 3
+        lay = np.zeros(((y1 - y0) * S, (x1 - x0) * S), np.uint8)
+        pts = np.round((q - [x0 * S, y0 * S]) * 16).astype(np.int32)
+        cv2.fillConvexPoly(lay, pts, 1, lineType=cv2.LINE_8, shift=4)
+        c = lay.reshape(y1 - y0, S, x1 - x0, S).mean(axis=(1, 3))
+        ya, yb, xa, xb_ = max(y0, 0), min(y1, h), max(x0, 0), min(x1, w)
+        cov[ya:yb, xa:xb_] += c[ya - y0:yb - y0, xa - x0:xb_ - x0] / n
+    vv, uu = np.mgrid[0:h, 0:w]
+    vig = 1 - 0.1 * ((uu - 524) ** 2 + (vv - 376) ** 2) / (524 ** 2 + 376 ** 2)
+    tex = 1 + 0.02 * np.sin(uu / 23.0) * np.cos(vv / 31.0)
+    wall_img = wall * vig * tex
+    sil = wall / 6 * vig
+    img = wall_img + cov * (sil - wall_img)
+    img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), blur)
+    img[:, :24] = 12.0
+    img += grain * np.sqrt(np.maximum(img, 0) / 255) * rng.standard_normal(img.shape)
+    return np.clip(np.rint(img), 0, 255).astype(np.float32)
+
+
+@pytest.mark.parametrize("dz,dy,tilt_deg", [(0.0, 0.0, 0.0), (5.5, -0.8, 6.0), (-6.0, 0.6, 9.0),
+                                            (2.0, 1.5, 3.0)])
+def test_reader_recovers_the_cg_of_a_drawn_silhouette(dz, dy, tilt_deg):
+    rng = np.random.default_rng(abs(int(10 * dz + 100 * dy + tilt_deg)))
+    spec = camera_profile("side356")
+    cam = Camera.from_spec(spec)
+    cg = np.array([0.0, dy, 356.0 + dz])
+    th = math.radians(tilt_deg)
+    xb = np.array([math.sin(th) * 0.6, math.sin(th) * 0.8, -math.cos(th)])
+    img = _draw(cam, cg, xb, 60.0, 400.0, rng)
+    s = measure_silhouette(img, spec.intrinsics.picture_columns)
+    assert s.status == "ok"
+    res = place_cg(cam, M3, s.cu_px, s.cv_px, np.array([0.0, 0.0, 0.0]), xb)
+    P, area, _ = res
+    # the plane through the drop line is where the c.g. is (x = 0 here)
+    assert P[2] == pytest.approx(cg[2], abs=0.004)
+    assert P[1] == pytest.approx(cg[1], abs=0.004)
+    assert s.area_px == pytest.approx(area, rel=0.03)
+    assert 0 < s.sig_cv_px < 0.05
+
+
+def test_reader_statuses_on_empty_cut_and_splice_frames():
+    spec = camera_profile("side356")
+    cam = Camera.from_spec(spec)
+    rng = np.random.default_rng(0)
+    empty = _draw(cam, np.array([0.0, 0.0, 400.0]), np.array([0, 0, -1.0]), 60.0, 400.0, rng)
+    assert measure_silhouette(empty, spec.intrinsics.picture_columns).status == "no_model"
+    # a speck of dust is not the model
+    cv2.circle(empty, (300, 300), 3, 15.0, -1)
+    assert measure_silhouette(empty, spec.intrinsics.picture_columns).status == "no_model"
+    top = np.array([0.0, 0.0, 356.0 + 376.0 / cam.f_px * 30.0 + 0.05])
+    cut = _draw(cam, top, np.array([0, 0, -1.0]), 60.0, 400.0, rng)
+    s = measure_silhouette(cut, spec.intrinsics.picture_columns)
+    assert s.status == "partial"
+    rect = (23.5, 1023.5, -0.5, cam.height - 0.5)
+    P, _, _ = place_cg(cam, M3, s.cu_px, s.cv_px, np.zeros(3), np.array([0, 0, -1.0]), rect)
+    assert P[2] == pytest.approx(top[2], abs=0.05)  # partial frames: a few hundredths
+    black = np.zeros((cam.height, cam.width), np.float32)
+    assert measure_silhouette(black, spec.intrinsics.picture_columns).status == "damaged"
+    assert measure_silhouette(black + 255, spec.intrinsics.picture_columns).status == "damaged"
+
+
+# ---------------------------------------------------------------- rendered clips
+
+
+@pytest.fixture(scope="module")
+def side_render(tmp_path_factory):
+    out = tmp_path_factory.mktemp("side")
+    d = load_description(ROOT / "pipelines" / "drop16.toml")
+    d = replace(d, effect="none", effect_params=(), seed=16).with_film(defects="random")
+    render_drop(plan_drop(d, ["side356"], (2.9, 3.1)), out, workers=2, progress=False)
+    clip = out / "clips" / "side356"
+    res, _ = track_clip(clip, read_sidecar(clip), d.model, workers=2, progress=False)
+    return out, d, res
+
+
+@pytest.mark.slow
+def test_side_clip_clock_weave_and_statuses(side_render):
+    out, _, res = side_render
+    truth = pd.read_csv(out / "truth" / "side356.csv")
+    m = res.table.merge(truth, on="frame", suffixes=("", "_true"))
+    assert list(res.table.columns[:len(SIDE_COLUMNS)]) == SIDE_COLUMNS
+    assert np.nanmax(np.abs(m.t_s - m.t_s_true)) < 5e-4
+    fps = tomllib.loads((out / "truth" / "side356.toml").read_text())["fps_true"]
+    assert res.clock.fps == pytest.approx(fps, rel=2e-5)
+    assert abs(res.clock.release_lamp_t_s) < 1.5 / fps
+    st = m.status.value_counts()
+    assert st["ok"] >= 60 and st["release_segment"] > 300
+    assert (m[m.damaged.fillna("") != ""].status == "damaged").all()
+    ok = m[m.status == "ok"]
+    # the weave is read against the first frame, whose own weave stays as a constant
+    e = ok.weave_dy_px - ok.weave_dy_px_true
+    assert abs(e.mean()) < 1.5 and e.std() < 0.15
+    assert (ok.weave_dx_px - ok.weave_dx_px_true).std() < 0.15
+    # the window lies inside the pass: the silhouette is never cut by the picture's edge
+    assert not (m.status == "partial").any()
+
+
+@pytest.mark.slow
+def test_side_clip_heights_and_station_speed_against_truth(side_render):
+    out, d, res = side_render
+    traj = pd.read_csv(out / "truth" / "trajectory.csv")
+    t = traj.t_s.to_numpy()
+    ok = res.table[res.table.status == "ok"]
+    # drop line's plane, axis vertical: heights within 0.1 ft, speed within 2 %
+    zt = np.interp(ok.t_s, t, traj.z_ft)
+    assert np.max(np.abs(ok.z_ft - zt)) < 0.1
+    st = station(res.table, "side356")
+    v = float(np.interp(st.t_s, t, traj.speed_fps))
+    assert abs(st.speed_fps / v - 1) < 0.02
+    # with the lateral position and the axis where they really are, the speed is exact
+    # to 0.05 % and the heights to 0.02 ft
+    from annulus.physics.sixdof import simulate
+
+    sim = simulate(d.sim_params())
+
+    def lateral(tt):
+        return float(np.interp(tt, t, traj.x_ft)), float(np.interp(tt, t, traj.y_ft))
+
+    def axis(tt):
+        return sim.states_at(np.array([tt]))[2][0][:, 0]
+
+    spec = res.spec
+    g = side_geometry(res.table, Camera.from_spec(spec), d.model,
+                      spec.intrinsics.picture_columns, lateral, axis)
+    gok = g[g.status == "ok"]
+    assert np.max(np.abs(gok.z_ft - np.interp(gok.t_s, t, traj.z_ft))) < 0.02
+    st2 = station(g, "side356")
+    assert abs(st2.speed_fps / v - 1) < 5e-4
+    assert st2.sigma_speed_fps / v < 5e-4
+    # the silhouette's size says how far it is, to about 1 %
+    assert st2.depth_area_ft == pytest.approx(st2.depth_ft, rel=0.015)
+
+
+@pytest.mark.slow
+def test_annulus_track_reads_a_side_clip(side_render, tmp_path, capsys):
+    out, _, res = side_render
+    csv = tmp_path / "side.csv"
+    assert track_main([str(out / "clips" / "side356"), "--out", str(csv), "--workers", "1"]) == 0
+    tab = pd.read_csv(csv)
+    assert list(tab.columns[:len(SIDE_COLUMNS)]) == SIDE_COLUMNS
+    assert (tab.status == "ok").sum() == (res.table.status == "ok").sum()
+    assert "station at t =" in capsys.readouterr().err
