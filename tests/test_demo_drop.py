@@ -46,10 +46,12 @@ def test_main_command_tracks_an_existing_render(tmp_path, capsys):
     from annulus.synth.drop import plan_drop, render_drop
 
     d = load_description(DEMO)
-    render_drop(plan_drop(d, ["mitchel10"], (3.6, 3.9)), tmp_path, workers=1, progress=False)
-    assert main(["--out", str(tmp_path), "--workers", "1"]) == 0
+    render_drop(plan_drop(d, ["mitchel10", "milliken6"], (3.5, 5.5)), tmp_path, workers=2,
+                progress=False)
+    assert main(["--out", str(tmp_path), "--workers", "2"]) == 0
     out = capsys.readouterr().out
-    assert "simulated alpha_t" in out and "mitchel10" in out
+    assert "simulated alpha_t" in out and "fitted: C_dyn" in out
     table = (tmp_path / "results" / "tracks" / "mitchel10.csv").read_text().splitlines()
     assert table[0].startswith("frame,t_s,status,cx_px")
-    assert sum(",ok," in line for line in table) >= 20
+    assert sum(",ok," in line for line in table) >= 100
+    assert (tmp_path / "results" / "report.md").is_file()

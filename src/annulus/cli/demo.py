@@ -1,7 +1,7 @@
 """annulus-demo: the main job on the bundled demo drop (drop 16 of the paper).
 
-Renders the drop's footage if it is missing, tracks every top camera, and prints a summary
-of the simulated and the measured alpha_t and where the results are.
+Renders the drop's footage if it is missing, runs the analysis of annulus-drop on it (track,
+fuse, fit, report, recording), and prints a summary and where the report is.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import pandas as pd
 
 from annulus.cli.common import guarded
 from annulus.errors import InputError
-from annulus.footage.atomic import write_text
 
 DEMO = "drop16.toml"
 
@@ -67,30 +66,17 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     desc = demo_description()
     manifest_path = ensure_footage(desc, out, a.workers)
-    from annulus.footage.manifest import read_manifest
-    from annulus.footage.sidecar import read_sidecar
-    from annulus.track.run import track_clip
+    from annulus.cli.drop import analyse_drop
 
-    m = read_manifest(manifest_path)
     results = out / "results"
-    lines = []
-    for rel in m.top:
-        clip = m.folder / rel
-        spec = read_sidecar(clip)
-        res, _ = track_clip(clip, spec, m.model, workers=a.workers)
-        path = results / "tracks" / f"{spec.profile}.csv"
-        write_text(path, res.table.to_csv(index=False, float_format="%.6g",
-                                          lineterminator="\n"))
-        ok = res.table[res.table.status == "ok"]
-        lines.append(f"  {spec.profile:11s} {len(ok):4d} frames ok, alpha_t "
-                     f"{ok.alpha_t_deg.min():5.2f}-{ok.alpha_t_deg.max():5.2f} deg, "
-                     f"median sigma {ok.sigma_alpha_deg.median():.3f} deg, "
-                     f"fps {res.clock.fps if res.clock else float('nan'):.3f}")
+    r = analyse_drop(manifest_path, results, a.workers, rerun=True)
+    fit = r["fit"]
     sim = simulated_summary(desc)
-    print(f"drop {m.id}: model {m.model.id}, nominal roll {m.nominal_roll_rps} rps")
+    print(f"drop {r['id']}: model {r['model']}, roll {fit.p_rps:.3f} rps")
     print("simulated alpha_t (the drop as described):")
     print("  " + "  ".join(f"t={t:.0f}s {a:.2f}" for t, a in zip(sim.t_s, sim.alpha_t_deg)))
-    print("measured, per top camera:")
-    print("\n".join(lines))
-    print(f"results in {results}")
+    cd, cm = fit.params["Cdyn"], fit.params["Cmalpha"]
+    print(f"fitted: C_dyn {cd.value:.4f} +- {cd.sigma:.4f}, C_malpha {cm.value:.4f} "
+          f"+- {cm.sigma:.4f}, residual RMS {fit.rms_deg:.3f} deg")
+    print(f"report: {results / 'report.md'}  recording: {results / 'drop.rrd'}")
     return 0
