@@ -23,6 +23,7 @@ import numpy as np
 
 from annulus.geometry.camera import Camera, look_at_rotation
 from annulus.geometry.conic import circle_conic, conic_to_ellipse
+from annulus.geometry.silhouette import meridian
 from annulus.physics.rigid import axis_angle_matrix
 from annulus.physics.sixdof import Trajectory
 from annulus.world.registry import WORLD, CameraSpec, Model, Pose
@@ -161,33 +162,11 @@ WORLD_RADII_IN = (WORLD.annulus_inner_radius_in, WORLD.annulus_outer_radius_in)
 
 
 def body_profile(model: Model, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    """Meridian of the body of revolution as points (s, rho), inches: s forward of the base
-    plane along x_b, rho from the axis. A spherical nose cap of radius 1.75 in tangent to the
-    cone of the model's half angle, base diameter `d_in`. A rounded edge (model3, radius e) is a
-    shoulder arc of radius e centred at (e, d/2 - e), so the largest radius stays d/2; the
-    silhouette is the convex hull of these points, which bridges the shoulder to the cone."""
-    th = math.radians(model.half_angle_deg)
-    rb = model.d_in / 2.0
-    rn = 1.75
-    tip = model.nose_to_base_in
-    sc = tip - rn
-    pts: list[tuple[float, float]] = []
-    e = model.edge_radius_in
-    s_cone0 = 0.0
-    if e > 0:
-        for a in np.linspace(math.pi, math.pi / 2 - th, n):
-            pts.append((e + e * math.cos(a), rb - e + e * math.sin(a)))
-        s_cone0 = e + e * math.sin(th)
-    else:
-        pts.append((0.0, rb))
-    s_t = sc + rn * math.sin(th)  # cone-sphere tangent point
-    for s in np.linspace(s_cone0, s_t, n):
-        pts.append((s, max(rb - s * math.tan(th), 0.0)))
-    for a in np.linspace(math.pi / 2 - th, 0.0, n):
-        pts.append((sc + rn * math.cos(a), rn * math.sin(a)))
-    pts.append((0.0, 0.0))
-    P = np.array(pts)
-    return P[:, 0], P[:, 1]
+    """Meridian of the body of revolution, (s, rho) in inches (`geometry.silhouette.meridian`:
+    one outline for the renderer and the side-camera reader), closed at the base centre so
+    the convex hull of its surface points is the whole body."""
+    s, rho = meridian(model, n)
+    return np.append(s, 0.0), np.append(rho, 0.0)
 
 
 def surface_points_body(model: Model, n_az: int = 48) -> np.ndarray:
