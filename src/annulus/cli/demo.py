@@ -78,5 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     cd, cm = fit.params["Cdyn"], fit.params["Cmalpha"]
     print(f"fitted: C_dyn {cd.value:.4f} +- {cd.sigma:.4f}, C_malpha {cm.value:.4f} "
           f"+- {cm.sigma:.4f}, residual RMS {fit.rms_deg:.3f} deg")
+    for w in fit.warnings:
+        print(f"warning: {w}")
     print(f"report: {results / 'report.md'}  recording: {results / 'drop.rrd'}")
     return 0

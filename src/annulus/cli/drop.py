@@ -87,6 +87,9 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool) -> dict:
              f"{fit.params['Cmalpha'].value:.4f} +- {fit.params['Cmalpha'].sigma:.4f}; "
              f"residual RMS {fit.rms_deg:.3f} deg over {fit.n} samples"
              f"{'' if fit.converged else ' (fit did not converge)'}.", ""]
+    lines += [f"**Warning:** {w}." for w in fit.warnings]
+    lines += [f"Not identifiable: {k} ({v})." for k, v in fit.not_identifiable.items()]
+    lines += [""]
     if fd.paper is not None:
         lines += ["Paper quantities: " + ", ".join(
             f"{k} {v:.4g}" for k, v in fd.paper.as_dict().items()
