@@ -5,9 +5,9 @@ import math
 
 import numpy as np
 
+from annulus.geometry.conic import circle_conic
 from annulus.synth.description import description_from_dict
 from annulus.synth.drop import ClipRenderer, make_body, plan_camera
-from annulus.geometry.conic import circle_conic
 from annulus.synth.scene import IN
 from annulus.world import WORLD
 

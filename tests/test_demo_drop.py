@@ -36,7 +36,7 @@ def test_demo_alpha_oscillates_at_about_0p3_cps():
     assert f == pytest.approx(0.3, abs=0.05)
     assert amp > 0.5  # degrees: visible in the paper's hand-read scatter
     # without its hidden effect the line is gone
-    f0, amp0 = _alpha_line_hz(replace(d, effect="none", effect_params=()))
+    _, amp0 = _alpha_line_hz(replace(d, effect="none", effect_params=()))
     assert amp0 < 0.2 * amp
 
 

@@ -5,13 +5,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from simkit import complex_yaw, terminal_run
 
 from annulus.physics.closed_form import linear_modes
 from annulus.physics.effects import EFFECTS, apply_effect, neutral_cdyn, resolve_params
 from annulus.physics.observables import observables
 from annulus.physics.sixdof import SimParams, simulate
 from annulus.world import model
+from simkit import complex_yaw, terminal_run
 
 BASE = SimParams(model("model3"), 1.32, -0.10, alpha0_deg=4.0, phase0_deg=20.0)
 

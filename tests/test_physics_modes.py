@@ -7,11 +7,11 @@ turning the flight path back to the vertical, γ' = kC_Lα ξ - (g/V²)γ, which
 import math
 
 import pytest
-from simkit import slow_mode_fit, terminal_run
 
 from annulus.physics.closed_form import closed_form, linear_modes
 from annulus.physics.sixdof import SimParams
 from annulus.world import model
+from simkit import slow_mode_fit, terminal_run
 
 CASES = [("model3", 1.32, -0.10), ("cone70", 1.32, -0.05), ("model2", 2.66, -0.15),
          ("cone45", 2.6, -0.15), ("model1", 1.30, -0.15)]

@@ -18,7 +18,7 @@ IN = 1 / 12
 
 
 def exact_measurements(traj, cam, m, times, sig=0.02):
-    r, v, R, w = traj.states_at(times)
+    r, _, R, _ = traj.states_at(times)
     rows = []
     for k in range(len(times)):
         xb, yb = R[k][:, 0], R[k][:, 1]
@@ -53,7 +53,7 @@ def test_exact_measurements_give_true_attitude(drop, profile):
     meas = exact_measurements(tr, cam, sp.model, times)
     out = flight_path_angles(frame_attitude(meas, cam, sp.model), sp.model)
     truth = observables(tr, times)
-    r, v, R, w = tr.states_at(times)
+    r, _, R, _ = tr.states_at(times)
     base = r - sp.model.cg_to_base_ft * R[:, :, 0]
     rng_true = np.linalg.norm(base - cam.C, axis=1)
     assert np.max(np.abs(out.range_ft / rng_true - 1)) < 1e-6

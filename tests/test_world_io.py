@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from annulus.errors import InputError
-from annulus.footage.manifest import Manifest, read_manifest, write_manifest
+from annulus.footage.manifest import read_manifest, write_manifest
 from annulus.footage.sidecar import camera_for_clip, parse_sidecar, read_sidecar, write_sidecar
 from annulus.world import WORLD, camera_profile, camera_profiles, model, models
 from annulus.world.registry import Pose

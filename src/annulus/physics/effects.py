@@ -8,8 +8,8 @@ simulator parameters. Ranges are WORLD.md's sizes, in the parameter's own units.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 from annulus.errors import InputError
 from annulus.physics.sixdof import SimParams

@@ -24,7 +24,12 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from annulus.physics.rigid import axis_angle_matrix, matrix_to_quat, quat_to_matrix, release_attitude
+from annulus.physics.rigid import (
+    axis_angle_matrix,
+    matrix_to_quat,
+    quat_to_matrix,
+    release_attitude,
+)
 from annulus.world.registry import G_FT_S2, WORLD, Model
 
 # Layout of the packed parameter vector handed to the compiled core.

@@ -14,11 +14,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from annulus.footage.atomic import write_bytes  # noqa: E402
+from annulus.footage.atomic import write_bytes
 
 
 def _save(fig, path: Path) -> Path:

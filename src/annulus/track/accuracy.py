@@ -27,7 +27,7 @@ def compare(track: pd.DataFrame, truth: pd.DataFrame, t_min: float = 2.0) -> dic
     m = track.merge(truth, on="frame", suffixes=("", "_true"))
     ok = (m.status == "ok") & (m.t_s_true >= t_min)
     d = m[ok]
-    out: dict = {"n_ok": int(ok.sum()), "n_frames": int(len(track))}
+    out: dict = {"n_ok": int(ok.sum()), "n_frames": len(track)}
     out["alpha_rms_deg"] = _rms(d.alpha_t_deg - d.alpha_t_deg_true)
     out["alpha_light_rms_deg"] = _rms(d.alpha_light_deg - d.alpha_t_deg_true)
     out["alpha_ellipse_rms_deg"] = _rms(d.alpha_ellipse_deg - d.alpha_t_deg_true)
