@@ -134,11 +134,14 @@ def sim_params(m: Model, p_rps: float, theta: dict[str, float], t_end_s: float,
 
 
 def simulate_xi(sp: SimParams, t_s: np.ndarray) -> np.ndarray:
-    """Simulated complex yaw (deg) at the given times (run to sp.t_max_s, not stopped at the
-    net: a trial that reaches the net a frame early must not clip the last frames)."""
+    """Simulated complex yaw (deg) at the given times, as the cameras measure it: the axis
+    against the c.g.'s path over the ground (the same as WORLD.md's air-relative alpha_t in
+    still air; in an air current the measured one carries the steady tilt between the two).
+    Run to sp.t_max_s, not stopped at the net: a trial that reaches the net a frame early
+    must not clip the last frames."""
     traj = simulate(sp, stop_at_net=False)
     _, v, R, _ = traj.states_at(t_s)
-    alpha, phase = attitude_angles(R, v - np.asarray(sp.wind_fps))
+    alpha, phase = attitude_angles(R, v)
     return np.degrees(alpha) * np.exp(1j * phase)
 
 

@@ -65,7 +65,7 @@ def synthetic_track(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
     rng = np.random.default_rng(seed)
     traj = simulate(sp)
     t = np.arange(t0_s, traj.t_net_s, 1.0 / fps)
-    ob = observables(traj, t)
+    ob = observables(traj, t, air_relative=False)  # what the cameras measure
     n = len(t)
     ncam = np.where(t < t_four_s, 2, 4)
     sig = noise_deg * np.sqrt(4.0 / ncam)

@@ -23,14 +23,19 @@ def attitude_angles(R: np.ndarray, v_air: np.ndarray) -> tuple[np.ndarray, np.nd
     return alpha, np.arctan2(n[..., 1], n[..., 0])
 
 
-def observables(traj: Trajectory, times: np.ndarray | None = None) -> pd.DataFrame:
-    """Table of t_s, z_ft, speed_fps, alpha_t_deg, phase_deg, roll_deg, p_rps, x_ft, y_ft."""
+def observables(traj: Trajectory, times: np.ndarray | None = None, *,
+                air_relative: bool = True) -> pd.DataFrame:
+    """Table of t_s, z_ft, speed_fps, alpha_t_deg, phase_deg, roll_deg, p_rps, x_ft, y_ft.
+
+    alpha_t and phase are WORLD.md's (against the air-relative velocity); with
+    ``air_relative=False`` they are what the cameras measure, against the c.g.'s path over
+    the ground (the same in still air)."""
     if times is None:
         r, v, R, w = traj.r, traj.v, traj.R, traj.omega_b
         times = traj.t
     else:
         r, v, R, w = traj.states_at(times)
-    v_air = v - np.asarray(traj.params.wind_fps)
+    v_air = v - np.asarray(traj.params.wind_fps) if air_relative else v
     alpha, phase = attitude_angles(R, v_air)
     return pd.DataFrame({
         "t_s": times,

@@ -294,11 +294,23 @@ class Trajectory:
         h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
         r = h00 * y0[:, 0:3] + h10 * dt * y0[:, 3:6] + h01 * y1[:, 0:3] + h11 * dt * y1[:, 3:6]
         v = (1 - s) * y0[:, 3:6] + s * y1[:, 3:6]
-        q1 = y1[:, 6:10] * np.sign(np.sum(y0[:, 6:10] * y1[:, 6:10], axis=-1, keepdims=True))
-        q = (1 - s) * y0[:, 6:10] + s * q1
+        sgn = np.sign(np.sum(y0[:, 6:10] * y1[:, 6:10], axis=-1, keepdims=True))
+        q0, q1 = y0[:, 6:10], y1[:, 6:10] * sgn
+        # cubic Hermite on the quaternion too (q' = ½ q ⊗ ω_b), then normalised: a lerp
+        # would err by ~(ω dt)²/8 at the spin rates here, a visible 1e-3 deg at 4 ms.
+        q = (h00 * q0 + h10 * dt * _qdot(q0, y0[:, 10:13])
+             + h01 * q1 + h11 * dt * _qdot(q1, y1[:, 10:13]))
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
         w = (1 - s) * y0[:, 10:13] + s * y1[:, 10:13]
         return r, v, quat_to_matrix(q), w
+
+
+def _qdot(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """q' = ½ q ⊗ (0, ω_b) for (w, x, y, z) quaternions, as the integrator's right side."""
+    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    ox, oy, oz = w[:, 0], w[:, 1], w[:, 2]
+    return 0.5 * np.stack([-qx * ox - qy * oy - qz * oz, qw * ox + qy * oz - qz * oy,
+                           qw * oy + qz * ox - qx * oz, qw * oz + qx * oy - qy * ox], axis=-1)
 
 
 def simulate(sp: SimParams, stop_at_net: bool = True) -> Trajectory:

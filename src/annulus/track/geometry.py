@@ -137,7 +137,9 @@ def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float, order: int
         return np.gradient(x, t) if n > 1 else np.full(n, np.nan)
     dt = np.median(np.diff(t))
     w = int(round(window_s / dt)) | 1
-    w = max(order + 4 | 1, min(w, n - (1 - n % 2)))
+    # at least order + 4 (odd), at most the run's length (odd): a short run (n = order + 4,
+    # even) gets n - 1, still above the order
+    w = min(max(order + 4 | 1, w), n - (1 - n % 2))
     return savgol_filter(x, w, order, deriv=1, delta=dt, mode="interp")
 
 
@@ -214,8 +216,8 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
         return (np.degrees(np.arctan2(np.linalg.norm(perp, axis=1), c)),
                 np.degrees(np.arctan2(perp[:, 1], perp[:, 0])))
 
-    a_l, _ = alpha_phase(nl)
-    a_e, _ = alpha_phase(ne)
+    a_l, ph_l = alpha_phase(nl)
+    a_e, ph_e = alpha_phase(ne)
     a_t, ph = alpha_phase(xb)
     yb = att[["yb_x", "yb_y", "yb_z"]].to_numpy()
     Rm = np.stack([xb, yb, np.cross(xb, yb)], axis=-1)
@@ -224,4 +226,6 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
     roll[~np.all(np.isfinite(yb), 1) | ~np.all(np.isfinite(xb), 1)] = np.nan
     return att.assign(cg_vx_fps=v[:, 0], cg_vy_fps=v[:, 1], cg_vz_fps=v[:, 2],
                       alpha_light_deg=a_l, alpha_ellipse_deg=a_e, alpha_t_deg=a_t,
-                      sigma_alpha_deg=np.degrees(sig), phase_deg=ph, roll_deg=roll)
+                      sigma_alpha_deg=np.degrees(sig), phase_deg=ph, roll_deg=roll,
+                      phase_light_deg=ph_l, phase_ellipse_deg=ph_e,
+                      sigma_light_deg=np.degrees(sl), sigma_ellipse_deg=np.degrees(se))

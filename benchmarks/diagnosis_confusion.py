@@ -1,0 +1,80 @@
+"""Confusion matrix of the discrepancy diagnosis at the measurement level.
+
+For every single-drop effect of WORLD.md and for `none`: drops at three sizes across the
+effect's range (low end, middle, high end) and several seeds (each seed draws the model, roll
+rate, C_dyn, release tilt and the effect's other parameters), made by the simulator plus the
+cameras' measurement noise (annulus.diagnose.synthetic). The diagnosis sees only the data.
+Prints the confusion matrix, the accuracy, false alarms on `none`, and for correct names the
+extended model's RMS over the noise and the recovered size's error.
+
+    python benchmarks/diagnosis_confusion.py [--seeds 3] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from annulus.diagnose import diagnose
+from annulus.diagnose.synthetic import hidden_effect_drop
+from annulus.physics.effects import EFFECTS
+
+SIZES = (0.0, 0.5, 1.0)
+
+
+def one(job):
+    effect, size, seed = job
+    inp, truth = hidden_effect_drop(effect, size, seed)
+    t0 = time.perf_counter()
+    d = diagnose(inp)
+    dt = time.perf_counter() - t0
+    out = {"effect": effect, "size": size, "seed": seed, "named": d.named_cause, "s": dt}
+    if d.extended is not None and d.named_cause == effect:
+        sp = EFFECTS[effect].size_param
+        got = d.extended.size.get(sp)
+        want = truth["params"].get(sp)
+        out["size_err"] = abs(got / want - 1) if got is not None and want else float("nan")
+        fit = d.extended.fit
+        out["rms_over_noise"] = (fit.rms_deg if fit is not None else d.baseline.rms_deg) \
+            / truth["noise_deg"]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--effects", default=",".join(k for k in EFFECTS if k != "magnus"))
+    a = ap.parse_args()
+    effects = a.effects.split(",")
+    jobs = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects)
+            for j, s in enumerate(SIZES) for k in range(a.seeds)]
+    with ProcessPoolExecutor(a.workers) as ex:
+        res = list(ex.map(one, jobs))
+    names = sorted({r["named"] for r in res} | set(effects))
+    print(f"{'truth / named':<20}" + "".join(f"{n[:9]:>10}" for n in names))
+    for e in effects:
+        row = [sum(r["named"] == n for r in res if r["effect"] == e) for n in names]
+        print(f"{e:<20}" + "".join(f"{c:>10}" for c in row))
+    ok = [r["named"] == r["effect"] for r in res]
+    none = [r for r in res if r["effect"] == "none"]
+    print(f"\naccuracy {np.mean(ok):.1%} ({sum(ok)}/{len(ok)}); false alarms on none: "
+          f"{sum(r['named'] != 'none' for r in none)}/{len(none)}; "
+          f"missed (named none): {sum(r['named'] == 'none' and r['effect'] != 'none' for r in res)}")
+    print(f"{'effect':<20}{'size_err max':>14}{'rms/noise max':>15}")
+    for e in effects:
+        rr = [r for r in res if r["effect"] == e and "size_err" in r]
+        if rr:
+            print(f"{e:<20}{max(r['size_err'] for r in rr):>14.3f}"
+                  f"{max(r['rms_over_noise'] for r in rr):>15.2f}")
+    wrong = [r for r in res if r["named"] != r["effect"]]
+    for r in wrong:
+        print(f"  wrong: {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}")
+    print(f"median diagnosis time {np.median([r['s'] for r in res]):.1f} s")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""What the diagnosis reads: the fused complex yaw and three side channels.
+
+- ``data``: the fused ξ = α_t exp(i·phase) with its sigma (`match.DropData`), and the fused
+  roll angle at the same times (a body-fixed direction turns in B as exp(-i·roll)).
+- ``p``: the fused roll rate per sample (roll damping shows here first).
+- ``optics``: per top camera and frame, the light-derived tilt minus the ellipse-derived one,
+  as a complex number in B (deg). The annulus shows the body's true tilt; a light off the
+  axis adds a body-fixed vector to the light's estimate only.
+- ``cameras``: each top camera's tilt offset against the others' median, from fusion's
+  consensus (`fuse.consensus`): offset, sigma, significance, excluded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from annulus.match.forward import DropData
+from annulus.world.registry import Model
+from annulus.world.registry import model as lookup_model
+
+OPTICS_MIN_ALPHA_DEG = 0.5  # below this the tilt's azimuth, hence the complex tilt, is noise
+
+
+@dataclass(frozen=True)
+class Optics:
+    """Light-minus-ellipse tilt samples, all top cameras stacked."""
+
+    t_s: np.ndarray
+    delta_deg: np.ndarray      # complex, deg
+    roll_rad: np.ndarray
+    camera: np.ndarray         # camera index per sample
+
+    @property
+    def n(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass(frozen=True)
+class DiagnosisInput:
+    data: DropData
+    roll_rad: np.ndarray                      # unwrapped fused roll at data.t_s
+    p_t_s: np.ndarray
+    p_rps: np.ndarray
+    optics: Optics | None = None
+    cameras: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def model(self) -> Model:
+        return self.data.model
+
+
+def _unwrapped_roll(t: np.ndarray, roll_deg: np.ndarray, at: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(roll_deg) & np.isfinite(t)
+    r = np.unwrap(np.radians(roll_deg[ok]))
+    return np.interp(at, t[ok], r)
+
+
+def complex_tilt(alpha_deg, phase_deg) -> np.ndarray:
+    return np.asarray(alpha_deg, float) * np.exp(1j * np.radians(np.asarray(phase_deg, float)))
+
+
+def optics_from_tracks(tables: dict[str, pd.DataFrame]) -> Optics | None:
+    """Light-minus-ellipse samples from top-camera track tables (annulus-track's columns)."""
+    need = ("t_s", "alpha_light_deg", "alpha_ellipse_deg", "phase_light_deg",
+            "phase_ellipse_deg", "roll_deg")
+    parts = []
+    for k, (_, tab) in enumerate(sorted(tables.items())):
+        if not all(c in tab for c in need):
+            continue
+        x = tab[list(need)].to_numpy(float)
+        ok = np.all(np.isfinite(x), axis=1) & (x[:, 1] > OPTICS_MIN_ALPHA_DEG) \
+            & (x[:, 2] > OPTICS_MIN_ALPHA_DEG)
+        if "status" in tab:
+            ok &= tab["status"].to_numpy() == "ok"
+        x = x[ok]
+        if len(x) < 20:
+            continue
+        d = complex_tilt(x[:, 1], x[:, 3]) - complex_tilt(x[:, 2], x[:, 4])
+        parts.append((x[:, 0], d, np.unwrap(np.radians(x[:, 5])), np.full(len(x), k)))
+    if not parts:
+        return None
+    t, d, r, c = (np.concatenate(z) for z in zip(*parts))
+    return Optics(t, d, r, c)
+
+
+def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.DataFrame]
+                | None = None, cameras: dict[str, dict] | None = None) -> DiagnosisInput:
+    """A diagnosis input from a fused table (fused.csv's columns), the top cameras' track
+    tables and fusion's per-camera consensus (bias.json's ``consensus`` entries)."""
+    m = lookup_model(model) if isinstance(model, str) else model
+    data = DropData.from_track(fused, m)
+    t = fused["t_s"].to_numpy(float)
+    roll = _unwrapped_roll(t, fused["roll_deg"].to_numpy(float), data.t_s)
+    p = fused["p_rps"].to_numpy(float)
+    ok = np.isfinite(p) & np.isfinite(t)
+    return DiagnosisInput(data, roll, t[ok], p[ok], optics_from_tracks(tracks or {}),
+                          dict(cameras or {}))
+
+
+def from_fused(fd, model: str | Model) -> DiagnosisInput:
+    """From fusion's `FusedDrop`."""
+    tops = {p: ct.table for p, ct in fd.cameras.items() if ct.spec.kind == "top"}
+    cams = {p: b["consensus"] for p, b in fd.bias.items()
+            if isinstance(b, dict) and isinstance(b.get("consensus"), dict)}
+    return from_tables(fd.table, model, tops, cams)

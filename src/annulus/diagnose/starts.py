@@ -1,0 +1,82 @@
+"""Starting values for the extensions whose fit from zero would not find the optimum.
+
+- nutation: the release coning by superposition of the two modes (`match.forward.solve_ics`);
+- periodic_forcing: a scan over the forcing frequency near the baseline residual's largest
+  spectral lines (a moment fixed in B and oscillating at f drives the yaw at +-f). For small angles the response is
+  linear in the moment, so at each trial frequency four unit responses (cos and sin in time,
+  along x and y in B) and the release tilt's two enter a linear least squares; the best
+  frequency's 2x2 coefficient matrix is (cos az, sin az)ᵀ(C cos φ, C sin φ), whose leading
+  singular pair gives the moment's axis, amplitude and phase.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from annulus.diagnose.extensions import EXTENSIONS, NEUTRAL
+from annulus.diagnose.inputs import DiagnosisInput
+from annulus.diagnose.residuals import peaks, signed_spectrum
+from annulus.diagnose.xifit import model_xi
+from annulus.match.forward import solve_ics
+
+F_RANGE_HZ = (0.1, 1.6)      # beyond WORLD.md's 0.2-1.0 Hz on both sides
+SCAN_HZ = np.arange(-0.04, 0.0401, 0.01)
+UNIT_CM = 0.002
+
+
+def nutation_start(inp: DiagnosisInput, theta: dict[str, float]) -> dict[str, float]:
+    coeffs = {k: theta[k] for k in ("Cdyn", "Cmalpha", "CLalpha")}
+    ics, _ = solve_ics(inp.data, coeffs, nutation=True)
+    return dict(theta, **ics)
+
+
+def forcing_freqs(inp: DiagnosisInput, resid: np.ndarray, n: int = 3) -> np.ndarray:
+    """Trial frequencies around the residual's n largest lines within F_RANGE_HZ."""
+    f, a = signed_spectrum(inp.data.t_s, resid)
+    ok = (np.abs(f) >= F_RANGE_HZ[0]) & (np.abs(f) <= F_RANGE_HZ[1])
+    pk = peaks(np.abs(f[ok]) * np.sign(f[ok]), a[ok], n=n, f_max=F_RANGE_HZ[1], sep_hz=0.05)
+    fs = {round(abs(fp) + s, 3) for fp, _ in pk for s in SCAN_HZ}
+    return np.array(sorted(x for x in fs if F_RANGE_HZ[0] <= x <= F_RANGE_HZ[1]))
+
+
+def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarray
+                  ) -> dict[str, float]:
+    ext = EXTENSIONS["periodic_forcing"]
+    th = dict(NEUTRAL)
+    th.update(theta)
+    th.update(force_c=0.0, force_s=0.0, force_az_deg=0.0)
+    d = inp.data
+    x0 = model_xi(inp, th, ext)
+    ic = []
+    for k in ("alpha0_x_deg", "alpha0_y_deg"):
+        t1 = dict(th)
+        t1[k] += 0.1
+        ic.append((model_xi(inp, t1, ext) - x0) / 0.1)
+    best = (math.inf, None, None)
+    for f in forcing_freqs(inp, resid):
+        cols = []
+        for az in (0.0, 90.0):
+            for part in ("force_c", "force_s"):
+                t1 = dict(th, force_hz=float(f), force_az_deg=az)
+                t1[part] = UNIT_CM
+                cols.append((model_xi(inp, t1, ext) - x0) / UNIT_CM)
+        G = np.stack(cols + ic, axis=1) / d.sigma_deg[:, None]
+        A = np.vstack([G.real, G.imag])
+        b = (d.xi_deg - x0) / d.sigma_deg
+        y = np.concatenate([b.real, b.imag])
+        c, *_ = np.linalg.lstsq(A, y, rcond=None)
+        chi2 = float(np.sum((y - A @ c) ** 2))
+        if chi2 < best[0]:
+            best = (chi2, float(f), c)
+    _, f, c = best
+    C = np.array([[c[0], c[1]], [c[2], c[3]]])
+    U, S, Vt = np.linalg.svd(C)
+    u, v = U[:, 0], Vt[0] * S[0]
+    if u[0] < 0:
+        u, v = -u, -v
+    return dict(th, force_hz=f, force_az_deg=math.degrees(math.atan2(u[1], u[0])),
+                force_c=float(v[0]), force_s=float(v[1]),
+                alpha0_x_deg=th["alpha0_x_deg"] + float(c[4]),
+                alpha0_y_deg=th["alpha0_y_deg"] + float(c[5]))

@@ -1,0 +1,173 @@
+"""The output-error fit of the 6-DOF to the fused complex yaw, with or without an extension.
+
+The same machinery as `match.fit` (σ-weighted components of ξ, C_Lα under its Gaussian
+prior, Levenberg-Marquardt on forward-difference Jacobians, covariance scaled by s²τ), over
+the baseline's parameters (C_dyn, C_mα, C_Lα and the release tilt; the paper's baseline
+releases without coning) plus an extension's (`extensions`). A body-fixed line's parameters
+enter linearly, so their Jacobian columns are exact and cost no simulation.
+
+The simulation steps 5 ms (`DT_S`): with the trajectory's cubic-Hermite interpolation the
+complex yaw then differs from a 1-ms run by under 1e-4 deg at any sample time (roll rates to
+2.6 rps, coning to 10 deg), far below the fused noise, at 2.5 times less cost than the
+match fit's 2 ms; the diagnosis fits eleven models.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from annulus.diagnose.extensions import NEUTRAL, Extension
+from annulus.diagnose.inputs import DiagnosisInput
+from annulus.match.forward import STEPS, residuals, sim_params, simulate_xi
+from annulus.match.problem import SCALE
+from annulus.match.uncertainty import ar_time, integrated_time, safe_inverse
+from annulus.physics.sixdof import SimParams
+
+DT_S = 5.0e-3
+BAD_RESIDUAL = 1e3
+BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg")
+CLALPHA_SIGMA = 0.1   # as match.fit.CLALPHA_PRIOR_SIGMA
+
+
+@dataclass(frozen=True)
+class XiFit:
+    ext: Extension
+    theta: dict[str, float]
+    free: tuple[str, ...]
+    chi2: float           # σ-weighted data chi-square
+    rms_deg: float        # RMS of the residual's components
+    n: int                # residual components (2 per sample)
+    sigma: dict[str, float]
+    s2: float
+    tau: float
+    converged: bool
+    resid_deg: np.ndarray  # complex residual ξ_obs - ξ_model per sample
+
+    @property
+    def cdyn(self) -> tuple[float, float]:
+        return self.theta["Cdyn"], self.sigma.get("Cdyn", math.nan)
+
+
+def sim_of(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_end: float
+           ) -> SimParams:
+    sp = sim_params(inp.model, inp.data.p_rps, theta, t_end, DT_S)
+    return replace(sp, **ext.sim(theta)) if ext.sim else sp
+
+
+def _line_basis(inp: DiagnosisInput, sel: np.ndarray) -> np.ndarray:
+    return np.exp(-1j * inp.roll_rad[sel])      # a body-fixed direction in B
+
+
+def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
+             sel: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
+    """Modelled ξ (deg) at the data's samples `sel` (or at times `t`, without a line)."""
+    if t is not None:
+        return simulate_xi(sim_of(inp, theta, ext, float(t[-1])), t)
+    sel = np.arange(inp.data.n) if sel is None else sel
+    ts = inp.data.t_s[sel]
+    xi = simulate_xi(sim_of(inp, theta, ext, float(ts[-1])), ts)
+    if ext.line:
+        xi = xi + complex(theta["line_x_deg"], theta["line_y_deg"]) * _line_basis(inp, sel)
+    return xi
+
+
+class _Problem:
+    def __init__(self, inp, theta, free, ext, sel, prior):
+        self.inp, self.theta, self.free, self.ext, self.sel = inp, dict(theta), list(free), \
+            ext, sel
+        self.prior = prior
+        self.sub = replace(inp.data, t_s=inp.data.t_s[sel], xi_deg=inp.data.xi_deg[sel],
+                           sigma_deg=inp.data.sigma_deg[sel])
+        self._key, self._r = None, None
+
+    def unpack(self, x):
+        th = dict(self.theta)
+        th.update(zip(self.free, map(float, x)))
+        return th
+
+    def data_r(self, x):
+        if self._key != x.tobytes():
+            self._key = x.tobytes()
+            self._r = self._residuals(self.unpack(x))
+        return self._r
+
+    def _residuals(self, th):
+        # A trial far outside the physical range (the body tumbling, the speed through
+        # zero) is a step the optimiser must reject, not an error.
+        try:
+            r = residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
+        except (ZeroDivisionError, FloatingPointError, ValueError):
+            r = np.full(2 * len(self.sel), np.nan)
+        return np.where(np.isfinite(r), r, BAD_RESIDUAL)
+
+    def fun(self, x):
+        r = self.data_r(x)
+        if "CLalpha" in self.free:
+            mu, s = self.prior
+            r = np.append(r, (x[self.free.index("CLalpha")] - mu) / s)
+        return r
+
+    def jac(self, x):
+        r0 = self.data_r(x)
+        th0 = self.unpack(x)
+        J = np.empty((len(r0), len(self.free)))
+        sig = self.sub.sigma_deg
+        for j, k in enumerate(self.free):
+            if k in ("line_x_deg", "line_y_deg"):
+                g = _line_basis(self.inp, self.sel) * (1 if k == "line_x_deg" else 1j)
+                J[:, j] = -np.concatenate([g.real / sig, g.imag / sig])
+                continue
+            h = STEPS.get(k) or self.ext.steps[k]
+            th = dict(th0)
+            th[k] += h
+            J[:, j] = (self._residuals(th) - r0) / h
+        if "CLalpha" in self.free:
+            row = np.zeros((1, len(self.free)))
+            row[0, self.free.index("CLalpha")] = 1.0 / self.prior[1]
+            J = np.vstack([J, row])
+        return J
+
+
+def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
+           sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = ()
+           ) -> XiFit:
+    """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`."""
+    sel = np.arange(inp.data.n) if sel is None else sel
+    theta = dict(NEUTRAL)
+    theta.update(theta0)
+    free = [k for k in BASE + ext.names if k not in hold]
+    prior = (inp.model.CLalpha, CLALPHA_SIGMA)
+    prob = _Problem(inp, theta, free, ext, sel, prior)
+    scale = np.array([SCALE.get(k) or ext.scales[k] for k in free])
+    sol = least_squares(prob.fun, np.array([theta[k] for k in free]), jac=prob.jac,
+                        method="lm", x_scale=scale, ftol=1e-7, xtol=1e-7, gtol=1e-10,
+                        max_nfev=max_nfev)
+    th = prob.unpack(sol.x)
+    r = prob.data_r(sol.x)
+    J = prob.jac(sol.x)[: len(r)]
+    n = len(r)
+    s2 = float(r @ r) / max(n - len(free), 1)
+    half = n // 2
+    tau = max(integrated_time(np.stack([r[:half], r[half:]])),
+              ar_time(np.stack([r[:half], r[half:]])))
+    info = J.T @ J / (s2 * tau)
+    if "CLalpha" in free:
+        info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
+    cov = safe_inverse(info)
+    sigma = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    sig = prob.sub.sigma_deg
+    resid = (r[:half] + 1j * r[half:]) * sig
+    rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
+    return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
+                 bool(sol.success), resid)
+
+
+def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> float:
+    """RMS (deg, per component) of the fit's prediction error at samples `sel`."""
+    xi = model_xi(inp, fit.theta, fit.ext, sel)
+    d = (inp.data.xi_deg[sel] - xi)
+    return float(np.sqrt(np.mean(np.abs(d) ** 2) / 2))
