@@ -9,15 +9,17 @@ the evidence against it.
 
 The best candidate is named when (1) its ΔBIC is at least `BIC_MIN` and (2) it passes a
 held-out check in its evidence channel: fitted on the first 60% of the drop it predicts the
-last 40% better than the baseline fitted the same way (RMS ratio below `HELD_MAX`); for a
-camera the check is fusion's: that camera against the median of the others. Otherwise the
+last 40%, and fitted on the last 60% the first 40%, better than the baseline fitted the same
+way (geometric mean of the two RMS ratios below `HELD_MAX`); in the roll-rate and optics
+channels the forward half of that; for a camera the check is fusion's: that camera against
+the median of the others. Otherwise the
 cause is ``none``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,7 +28,7 @@ from annulus.diagnose.channels import ChannelFit, delta_bic
 from annulus.diagnose.extensions import EXTENSIONS, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
 from annulus.diagnose.starts import forcing_start, nutation_start
-from annulus.diagnose.xifit import XiFit, fit_xi, model_xi, predict_late, sim_of
+from annulus.diagnose.xifit import XiFit, fit_xi, predict_late, sim_of
 from annulus.match.start import start_values
 from annulus.physics.sixdof import simulate
 
@@ -69,6 +71,7 @@ class Diagnosis:
     held_out: dict
     residuals: dict
     evidence: str
+    input: DiagnosisInput | None = field(default=None, repr=False, compare=False)
 
     def to_json(self) -> dict:
         b = self.baseline
@@ -79,15 +82,17 @@ class Diagnosis:
                             "converged": b.converged},
                "noise_floor_deg": _num(self.noise_floor_deg)}
         e = self.extended
-        if e is not None and e.fit is not None:
-            ce, se = e.fit.cdyn
+        if e is not None:
+            # a camera's pose error leaves the fused track (without that camera) as it is
+            f = e.fit or b
+            ce, se = f.cdyn
             out["extended"] = {"effect": e.effect, "params": e.to_json(b)["params"],
-                               "rms_deg": _num(e.fit.rms_deg), "C_dyn": _num(ce),
+                               "rms_deg": _num(f.rms_deg), "C_dyn": _num(ce),
                                "C_dyn_sigma": _num(se),
-                               "C_malpha": _num(e.fit.theta["Cmalpha"]),
-                               "rms_over_noise_floor": _num(e.fit.rms_deg
+                               "C_malpha": _num(f.theta["Cmalpha"]),
+                               "rms_over_noise_floor": _num(f.rms_deg
                                                             / self.noise_floor_deg)}
-            out["gain"] = {"rms_ratio": _num(e.fit.rms_deg / b.rms_deg),
+            out["gain"] = {"rms_ratio": _num(f.rms_deg / b.rms_deg),
                            "delta_bic": _num(e.delta_bic),
                            "delta_C_dyn": _num(ce - cd),
                            "C_dyn_sigma_ratio": _num(se / sd if sd else math.nan)}
@@ -189,7 +194,7 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None) -> Diagnosi
         if held["ratio"] < HELD_MAX:
             named, ext_c = c.effect, c
     return Diagnosis(named, base, ext_c, tuple(cands), floor, held, res,
-                     _evidence(named, base, ext_c, cands, floor, held, res))
+                     _evidence(named, base, ext_c, cands, floor, held, res), inp)
 
 
 def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate) -> dict:
@@ -202,13 +207,21 @@ def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate) -> dict:
                          "consensus)"}[ext.channel]
         return {"check": how, "ratio": float(c.side.held_out_ratio)}
     t = inp.data.t_s
-    cut = t.min() + EARLY * (t.max() - t.min())
-    early, late = np.flatnonzero(t < cut), np.flatnonzero(t >= cut)
-    b_e = fit_xi(inp, base.theta, EXTENSIONS["none"], sel=early)
-    e_e = fit_xi(inp, c.fit.theta, ext, sel=early)
-    rb, re_ = predict_late(inp, b_e, late), predict_late(inp, e_e, late)
-    return {"check": "fitted on the first 60% of the drop, predicting the rest",
-            "ratio": re_ / rb, "baseline_late_rms_deg": rb, "extended_late_rms_deg": re_}
+    span = t.max() - t.min()
+    ratios, out = [], {}
+    # both ways: fit the first 60% and predict the rest, fit the last 60% and predict the
+    # start (an effect that grows with alpha_t shows late, one that decays shows early)
+    for way, fit_sel, test_sel in (
+            ("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
+            ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span)):
+        fs, ts = np.flatnonzero(fit_sel), np.flatnonzero(test_sel)
+        b_e = fit_xi(inp, base.theta, EXTENSIONS["none"], sel=fs)
+        e_e = fit_xi(inp, c.fit.theta, ext, sel=fs)
+        rb, re_ = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
+        ratios.append(re_ / rb)
+        out[f"{way}_ratio"] = re_ / rb
+    return {"check": "fitted on 60% of the drop (first, then last), predicting the rest",
+            "ratio": float(np.sqrt(ratios[0] * ratios[1])), **out}
 
 
 def _evidence(named, base, c, cands, floor, held, res) -> str:

@@ -46,6 +46,7 @@ class XiFit:
     tau: float
     converged: bool
     resid_deg: np.ndarray  # complex residual ξ_obs - ξ_model per sample
+    cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
 
     @property
     def cdyn(self) -> tuple[float, float]:
@@ -159,11 +160,21 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
     cov = safe_inverse(info)
     sigma = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    cond = (th["Cdyn"], sigma.get("Cdyn", math.nan))
+    if "CLalpha" in free and "Cdyn" in free:
+        # C_dyn were C_Lα at its prior mean: the value along the data's degeneracy line and
+        # its noise-only sigma (what the drops of one campaign do not share)
+        ia, ic = free.index("CLalpha"), free.index("Cdyn")
+        keep = [i for i in range(len(free)) if i != ia]
+        cc = safe_inverse(info[np.ix_(keep, keep)])
+        slope = float(cov[ic, ia] / cov[ia, ia]) if cov[ia, ia] > 0 else 0.0
+        cond = (th["Cdyn"] + slope * (prior[0] - th["CLalpha"]),
+                float(math.sqrt(max(cc[keep.index(ic), keep.index(ic)], 0.0))))
     sig = prob.sub.sigma_deg
     resid = (r[:half] + 1j * r[half:]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
     return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid)
+                 bool(sol.success), resid, cond)
 
 
 def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> float:

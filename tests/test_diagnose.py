@@ -1,0 +1,101 @@
+"""Discrepancy diagnosis at the measurement level: every WORLD.md effect hidden in a drop (the
+simulator plus the cameras' noise) is named from the data alone, its extended model reaches
+the noise floor and recovers the effect's size; `none` raises no false alarm; the campaign
+test names `magnus`. The drop generator draws the size, the other parameters and the noise
+seed; the diagnosis is handed only the DiagnosisInput."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from annulus.diagnose import diagnose
+from annulus.diagnose.channels import delta_bic
+from annulus.diagnose.extensions import EXTENSIONS
+from annulus.diagnose.residuals import body_lines_hz, signed_spectrum, trend, whiteness
+from annulus.diagnose.synthetic import hidden_effect_drop, synthetic_input
+from annulus.physics.effects import EFFECTS
+from annulus.physics.sixdof import SimParams
+from annulus.world.registry import model
+
+SINGLE = [e for e in EXTENSIONS if e != "none"]
+CASES = [(e, 1) for e in SINGLE] + [("none", 1), ("none", 2)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("effect", "k"), CASES)
+def test_hidden_effect_is_named(effect, k):
+    rng = np.random.default_rng(7919 * k + sorted(EFFECTS).index(effect))
+    size = float(rng.uniform(0, 1))
+    inp, truth = hidden_effect_drop(effect, size, int(rng.integers(1 << 30)))
+    d = diagnose(inp)
+    assert d.named_cause == effect, d.evidence
+    j = json.loads(json.dumps(d.to_json()))
+    assert j["named_cause"] == effect and isinstance(j["evidence"], str)
+    if effect == "none":
+        assert j["extended"] is None
+        assert d.baseline.rms_deg <= 1.2 * truth["noise_deg"]
+        return
+    sp = EFFECTS[effect].size_param
+    got, want = d.extended.size[sp], truth["params"][sp]
+    assert abs(got / want - 1) <= 0.20, (got, want)
+    rms = d.extended.fit.rms_deg if d.extended.fit is not None else d.baseline.rms_deg
+    assert rms <= 1.2 * truth["noise_deg"]
+    assert j["gain"]["delta_bic"] >= 10 and j["extended"]["effect"] == effect
+    assert {"effect", "delta_bic"} <= set(j["candidates"][0])
+    if effect == "camera_pose_error":
+        from annulus.diagnose.synthetic import TOPS
+
+        assert d.extended.size["camera"] == TOPS[int(truth["params"]["camera_index"])]
+
+
+def test_signed_spectrum_tells_prograde_from_retrograde():
+    t = np.arange(0, 6, 0.01)
+    z = 0.8 * np.exp(2j * np.pi * 1.3 * t) + 0.3 * np.exp(-2j * np.pi * 0.4 * t)
+    f, a = signed_spectrum(t, z)
+    assert abs(f[np.argmax(a)] - 1.3) < 0.01 and abs(a.max() - 0.8) < 0.02
+    neg = f < 0
+    assert abs(f[neg][np.argmax(a[neg])] + 0.4) < 0.01 and abs(a[neg].max() - 0.3) < 0.02
+
+
+def test_body_lines_signs_and_rates():
+    lines = body_lines_hz(model("model1"), 1.3, 64.6)
+    assert lines["p"] == -1.3 and lines["2p"] == -2.6
+    assert lines["phi2 (precession)"] > 0 > lines["phi1 (nutation)"]
+
+
+def test_whiteness_and_trend():
+    rng = np.random.default_rng(3)
+    white = rng.standard_normal(800) + 1j * rng.standard_normal(800)
+    assert whiteness(white, 1.0)["white"]
+    t = np.arange(800) * 0.01
+    assert not whiteness(white * 0.1 + np.exp(2j * np.pi * 0.5 * t), 1.0)["white"]
+    tr = trend(t, 0.05 * t + 0.1 * rng.standard_normal(800), 1.0)
+    assert abs(tr["slope"] - 0.05) < 0.005 and tr["t_stat"] > 10
+
+
+def test_delta_bic_closed_form():
+    # n/tau independent residuals, sums 2:1, one parameter: (n/τ) ln 2 - ln(n/τ)
+    assert math.isclose(delta_bic(2.0, 1.0, 1000, 2.0, 1), 500 * math.log(2) - math.log(500))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cmpa", [0.0, 0.008])
+def test_campaign_magnus(cmpa):
+    from annulus.diagnose.campaign import diagnose_campaign
+
+    inps, fits = [], []
+    for k, p in enumerate((1.3, 1.3, 2.61, 2.61)):
+        sp = SimParams(model("model1"), p, -0.1, alpha0_deg=4.0 + k, phase0_deg=40.0 * k,
+                       Cmpalpha=cmpa)
+        inp = synthetic_input(sp, seed=100 + k)
+        inps.append(inp)
+        fits.append(diagnose(inp).baseline)
+    c = diagnose_campaign(inps, fits)
+    assert c["named_cause"] == ("magnus" if cmpa else "none"), c["evidence"]
+    if cmpa:
+        assert abs(c["extended"]["C_mpalpha"] / cmpa - 1) <= 0.2
+        assert abs(c["extended"]["C_dyn"] + 0.10) <= 0.005
+        # the baseline's apparent C_dyn shifts by >= 0.03 between 1.3 and 2.6 rps
+        assert abs(c["cdyn_vs_roll"]["slope_per_rps"]) * 1.31 >= 0.03
