@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy.ndimage import median_filter
 
 from annulus.match.forward import DropData
 from annulus.world.registry import Model
 from annulus.world.registry import model as lookup_model
 
 OPTICS_MIN_ALPHA_DEG = 0.5  # below this the tilt's azimuth, hence the complex tilt, is noise
+SHARE_MEDIAN = 31           # frames
 
 
 @dataclass(frozen=True)
@@ -46,6 +48,7 @@ class DiagnosisInput:
     p_rps: np.ndarray
     optics: Optics | None = None
     cameras: dict[str, dict] = field(default_factory=dict)
+    light_share: np.ndarray | None = None     # the light's weight in the fused tilt, at t_s
 
     @property
     def model(self) -> Model:
@@ -86,6 +89,38 @@ def optics_from_tracks(tables: dict[str, pd.DataFrame]) -> Optics | None:
     return Optics(t, d, r, c)
 
 
+def light_share(tables: dict[str, pd.DataFrame], t: np.ndarray) -> np.ndarray | None:
+    """The light's share of the fused tilt at times t: per camera w_L/(w_L + w_E) from the
+    two estimates' per-frame sigmas, averaged over the cameras by their combined inverse variance
+    (as fusion weights them). A light offset shows in the fused tilt scaled by it."""
+    num = np.zeros_like(t)
+    den = np.zeros_like(t)
+    for tab in tables.values():
+        # fusion combines each frame's unsmoothed estimates by these sigmas (fuse.axes)
+        cols = next((c for c in (("sig_nl_rad", "sig_ne_rad"),
+                                 ("sigma_light_deg", "sigma_ellipse_deg"))
+                     if all(k in tab for k in c)), None)
+        if cols is None or "t_s" not in tab:
+            continue
+        x = tab[["t_s", *cols]].to_numpy(float)
+        x = x[np.all(np.isfinite(x), axis=1) & (x[:, 1] > 0) & (x[:, 2] > 0)]
+        if len(x) < 20:
+            continue
+        x = x[np.argsort(x[:, 0])]
+        wl, we = 1 / x[:, 1] ** 2, 1 / x[:, 2] ** 2
+        inside = (t >= x[0, 0]) & (t <= x[-1, 0])
+        # a running median: single frames where one estimate failed are outliers that
+        # fusion's local fits and rejection take out
+        share = np.interp(t, x[:, 0], median_filter(wl / (wl + we), SHARE_MEDIAN,
+                                                    mode="nearest"))
+        w = np.interp(t, x[:, 0], wl + we) * inside
+        num += w * share
+        den += w
+    if not np.any(den > 0):
+        return None
+    return np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
+
+
 def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.DataFrame]
                 | None = None, cameras: dict[str, dict] | None = None) -> DiagnosisInput:
     """A diagnosis input from a fused table (fused.csv's columns), the top cameras' track
@@ -96,8 +131,11 @@ def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.Da
     roll = _unwrapped_roll(t, fused["roll_deg"].to_numpy(float), data.t_s)
     p = fused["p_rps"].to_numpy(float)
     ok = np.isfinite(p) & np.isfinite(t)
+    share = light_share(tracks or {}, data.t_s)
+    if share is not None:
+        share = np.where(np.isfinite(share), share, np.nanmedian(share))
     return DiagnosisInput(data, roll, t[ok], p[ok], optics_from_tracks(tracks or {}),
-                          dict(cameras or {}))
+                          dict(cameras or {}), share)
 
 
 def from_fused(fd, model: str | Model) -> DiagnosisInput:

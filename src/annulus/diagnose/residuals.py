@@ -3,7 +3,8 @@
 - The complex-yaw residual's spectrum with signed frequency (positive: turning counter-
   clockwise in B seen from above, negative: clockwise), so a prograde line at the roll rate
   is told from a retrograde one.
-- The amplitude residual |ξ_obs| - |ξ_sim|, a whiteness test, trends against time and
+- The amplitude residual |ξ_obs| - |ξ_sim| (what the paper could see: alpha_t alone) and its
+  strongest line, a whiteness test, trends against time and
   against alpha_t.
 - The frequencies the body itself predicts (precession φ2, nutation φ1, roll p, 2p, their
   beat), to mark against the peaks.
@@ -108,9 +109,15 @@ def analyse(t: np.ndarray, xi_obs: np.ndarray, xi_sim: np.ndarray, lines: dict[s
     resid = xi_obs - xi_sim
     f, a = signed_spectrum(t, resid)
     amp_res = np.abs(xi_obs) - np.abs(xi_sim)
+    fa, aa = signed_spectrum(t, amp_res.astype(complex))
+    pos = fa > 0.05
+    k = int(np.argmax(aa[pos]))
     return {
         "peaks": [{"freq_hz": fr, "amplitude_deg": am, "body_line": nearest_line(fr, lines)}
                   for fr, am in peaks(f, a)],
+        # the paper saw alpha_t alone: its oscillation about the fit (a real line of
+        # amplitude A shows as A/2 at +-f in the complex spectrum)
+        "amplitude_line": {"freq_hz": float(fa[pos][k]), "amplitude_deg": 2 * float(aa[pos][k])},
         "body_lines_hz": lines,
         "whiteness": whiteness(resid, tau),
         "amplitude_residual_rms_deg": float(np.sqrt(np.mean(amp_res ** 2))),

@@ -163,8 +163,14 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None) -> Diagnosi
         if ext.channel != "xi" and side[ext.channel] is None:
             continue
         start = _start(inp, name, base, side["p"])
-        if start is not None:
-            fits[name] = fit_xi(inp, start, ext)
+        if start is None:
+            continue
+        f = fit_xi(inp, start, ext)
+        if f.chi2 > base.chi2 and ext.names:
+            # the baseline is a point of every extension (its parameters neutral): a
+            # special start that ends worse has found a local minimum
+            f = min(f, fit_xi(inp, base.theta, ext), key=lambda x: x.chi2)
+        fits[name] = f
     best_xi = min([base, *fits.values()], key=lambda f: f.chi2)
     tau = best_xi.tau
     cands = []
@@ -231,6 +237,10 @@ def _evidence(named, base, c, cands, floor, held, res) -> str:
         line = pk["body_line"] or "no body line"
         where = (f", its largest spectral line {pk['amplitude_deg']:.2f} deg at "
                  f"{pk['freq_hz']:+.2f} Hz ({line})")
+    osc = res.get("amplitude_line")
+    if osc and osc["amplitude_deg"] > 2 * floor:
+        where += (f"; alpha_t itself oscillates about the fit at {osc['freq_hz']:.2f} Hz "
+                  f"({osc['amplitude_deg']:.2f} deg)")
     head = (f"The baseline leaves {base.rms_deg:.3f} deg RMS against a noise floor of "
             f"{floor:.3f} deg{where}.")
     if named == "none":

@@ -77,7 +77,8 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
               np.full(int(seen[c].sum()), k)) for k, c in enumerate(TOPS)]
     ot, od, orr, oc = (np.concatenate(z) for z in zip(*parts))
     return DiagnosisInput(data, roll_m[ok], t, p, Optics(ot, od, orr, oc),
-                          {c: b.as_dict() for c, b in bias.items()})
+                          {c: b.as_dict() for c, b in bias.items()},
+                          np.full(int(ok.sum()), w_l / (w_l + w_e)))
 
 
 BASE_MODELS = ("model1", "model3", "cone70")

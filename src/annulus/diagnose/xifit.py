@@ -60,7 +60,9 @@ def sim_of(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_end: 
 
 
 def _line_basis(inp: DiagnosisInput, sel: np.ndarray) -> np.ndarray:
-    return np.exp(-1j * inp.roll_rad[sel])      # a body-fixed direction in B
+    # a body-fixed direction in B, seen in the fused tilt through the light's share of it
+    g = np.exp(-1j * inp.roll_rad[sel])
+    return g if inp.light_share is None else g * inp.light_share[sel]
 
 
 def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,

@@ -1,0 +1,55 @@
+"""The diagnosis end to end from rendered footage: effects hidden in a drop's description are
+rendered (two top cameras, 2-5 s after release, random film defects), the clips tracked and
+fused, and the diagnosis handed only the fused drop. It must name the effect, recover its
+size within 20%, and bring the residual near the fused noise floor; a drop without an effect
+must raise no alarm."""
+
+from pathlib import Path
+
+import pytest
+
+from annulus.diagnose import diagnose
+from annulus.diagnose.inputs import from_fused
+from annulus.fuse.fuse import fuse_drop
+from annulus.synth.description import description_from_dict
+from annulus.synth.drop import plan_drop, render_drop
+
+pytestmark = pytest.mark.slow
+CAMERAS = ["milliken6", "mitchel10"]
+WINDOW = (2.0, 5.0)
+CASES = {
+    "none": ({}, None, None),
+    "light_offset": ({"offset_in": 0.15, "az_deg": 40.0}, "offset_in", 0.15),
+    "aero_trim": ({"trim_deg": 2.5, "az_deg": 70.0}, "trim_deg", 2.5),
+    "air_current": ({"speed_fps": 2.0, "az_deg": 200.0}, "speed_fps", 2.0),
+}
+# measured: none 1.10, aero_trim 1.05, light_offset 1.25 (its excess in the first half
+# second, where one camera sees the model; the measurement-level benchmark gives <= 1.17)
+RMS_OVER_FLOOR = 1.3
+
+
+def _render(tmp: Path, effect: str) -> Path:
+    params = CASES[effect][0]
+    d = {"drop": {"id": f"diag-{effect}", "model": "model1", "roll_rps": 1.3, "seed": 5},
+         "coefficients": {"Cdyn": -0.10}, "release": {"alpha0_deg": 4.0},
+         "film": {"defects": "random", "bit_depth": 8}}
+    if effect != "none":
+        d["effect"] = {"name": effect, "params": params}
+    render_drop(plan_drop(description_from_dict(d), CAMERAS, WINDOW), tmp, workers=2,
+                progress=False)
+    return tmp / "manifest.toml"
+
+
+@pytest.mark.parametrize("effect", list(CASES))
+def test_rendered_effect_is_named(effect, tmp_path):
+    manifest = _render(tmp_path, effect)
+    fd = fuse_drop(manifest, workers=2, progress=False)
+    d = diagnose(from_fused(fd, "model1"))
+    assert d.named_cause == effect, d.evidence
+    if effect == "none":
+        assert d.baseline.rms_deg <= RMS_OVER_FLOOR * d.noise_floor_deg
+        assert abs(d.baseline.theta["Cdyn"] + 0.10) < 0.05
+        return
+    _, key, size = CASES[effect]
+    assert abs(d.extended.size[key] / size - 1) <= 0.20, d.extended.size
+    assert d.extended.fit.rms_deg <= RMS_OVER_FLOOR * d.noise_floor_deg, d.evidence
