@@ -54,11 +54,12 @@ def main() -> None:
             for j, s in enumerate(SIZES) for k in range(a.seeds)]
     with ProcessPoolExecutor(a.workers) as ex:
         res = list(ex.map(one, jobs))
-    names = sorted({r["named"] for r in res} | set(effects))
-    print(f"{'truth / named':<20}" + "".join(f"{n[:9]:>10}" for n in names))
+    names = effects + sorted({r["named"] for r in res} - set(effects))
+    print("named as (columns): " + ", ".join(f"{i}={n}" for i, n in enumerate(names)))
+    print(f"{'truth':<20}" + "".join(f"{i:>4}" for i in range(len(names))))
     for e in effects:
         row = [sum(r["named"] == n for r in res if r["effect"] == e) for n in names]
-        print(f"{e:<20}" + "".join(f"{c:>10}" for c in row))
+        print(f"{e:<20}" + "".join(f"{c:>4}" for c in row))
     ok = [r["named"] == r["effect"] for r in res]
     none = [r for r in res if r["effect"] == "none"]
     print(f"\naccuracy {np.mean(ok):.1%} ({sum(ok)}/{len(ok)}); false alarms on none: "
