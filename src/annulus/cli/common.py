@@ -1,5 +1,8 @@
 """What every command shares: bad input is one line on stderr and exit code 2, never a
-traceback; ^C is exit 130."""
+traceback; ^C is exit 130. A fault of the system rather than of the input (a read-only
+output folder, a full disk, a file that vanished: any OSError) is also one line, naming the
+path and the OS's reason, and also exit 2. Outputs are written atomically
+(`annulus.footage.atomic`), so after such a fault an earlier output file is still whole."""
 
 from __future__ import annotations
 
@@ -10,6 +13,10 @@ from collections.abc import Callable
 from annulus.errors import InputError
 
 
+def _one_line(text: str) -> str:
+    return text.replace("\r", " ").replace("\n", " ")
+
+
 def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     def wrap(fn: Callable[..., int]) -> Callable[..., int]:
         @functools.wraps(fn)
@@ -17,7 +24,7 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
             try:
                 return fn(argv)
             except InputError as e:
-                print(f"{prog}: error: {e}", file=sys.stderr)
+                print(f"{prog}: error: {_one_line(str(e))}", file=sys.stderr)
                 return e.exit_code
             except KeyboardInterrupt:
                 print(f"{prog}: interrupted", file=sys.stderr)
@@ -26,7 +33,10 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
                 return 0
             except OSError as e:
                 where = f"{e.filename}: " if getattr(e, "filename", None) else ""
-                print(f"{prog}: error: {where}{e.strerror or e}", file=sys.stderr)
+                if getattr(e, "filename2", None):
+                    where += f"{e.filename2}: "
+                print(f"{prog}: error: {_one_line(f'{where}{e.strerror or e}')}",
+                      file=sys.stderr)
                 return 2
         return main
     return wrap

@@ -70,3 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     ob = observables(traj, times)
     ob[COLUMNS].to_csv(sys.stdout, index=False, float_format="%.6g", lineterminator="\n")
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

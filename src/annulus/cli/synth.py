@@ -70,3 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"annulus-synth: {desc.id}: {n} frames ({per}) in {time.time() - t0:.1f} s "
               f"-> {a.out}", file=sys.stderr)
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

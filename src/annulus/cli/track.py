@@ -13,6 +13,7 @@ from annulus.errors import InputError
 from annulus.footage.atomic import write_text
 from annulus.footage.manifest import read_manifest
 from annulus.footage.sidecar import camera_for_clip
+from annulus.world.fields import load_toml
 from annulus.world.registry import Model, camera_profiles, model
 
 
@@ -36,17 +37,28 @@ def build_parser() -> argparse.ArgumentParser:
 def model_for_clip(clip: Path, model_id: str | None) -> Model:
     """--model, else the model of a manifest up to two folders above that names this clip."""
     if model_id:
-        return model(model_id)
+        try:
+            return model(model_id)
+        except InputError as e:
+            raise InputError(e.reason, field="--model") from None
     clip = clip.resolve()
+    unread = []  # manifests (TOML files with [drop] and [clips]) that could not be read
     for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
         for mf in sorted(folder.glob("*.toml")):
             try:
                 m = read_manifest(mf, check_clips=False)
-            except InputError:
+            except InputError as e:
+                try:
+                    looks = {"drop", "clips"} <= set(load_toml(mf))
+                except InputError:
+                    looks = False
+                if looks:
+                    unread.append(str(e))
                 continue
             if any((m.folder / c).resolve() == clip for c in (*m.top, *m.side)):
                 return m.model
-    raise InputError("no drop manifest names this clip: give --model", clip)
+    why = f" (not read: {unread[0]})" if unread else ""
+    raise InputError(f"no drop manifest names this clip{why}: give --model", clip)
 
 
 @guarded("annulus-track")
@@ -61,15 +73,18 @@ def main(argv: list[str] | None = None) -> int:
     m = model_for_clip(clip, a.model)
     from annulus.track.run import track_clip
 
-    res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun))
-    for n in res.notes:
-        print(f"annulus-track: note: {n}", file=sys.stderr)
+    # progress only on a terminal: in logs and pipes stderr keeps to notes and errors
+    res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
+                            progress=sys.stderr.isatty())
     buf = io.StringIO()
     res.table.to_csv(buf, index=False, float_format="%.6g", lineterminator="\n")
     if a.out:
         write_text(a.out, buf.getvalue())
     else:
         sys.stdout.write(buf.getvalue())
+    # notes after the table is out: a failed write is then the one line on stderr
+    for n in res.notes:
+        print(f"annulus-track: note: {n}", file=sys.stderr)
     if a.rerun:
         from annulus.viz import recording as rec_mod
 
@@ -90,5 +105,11 @@ def main(argv: list[str] | None = None) -> int:
                   "the drop line's plane, axis vertical: annulus-fuse refines both)",
                   file=sys.stderr)
     counts = res.table.status.value_counts().to_dict()
+    if not res.table.status.isin(["ok", "partial", "no_light"]).any():
+        print("annulus-track: note: the model was not measured in any frame", file=sys.stderr)
     print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -3,28 +3,51 @@ interrupted run never leaves a half-written result."""
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write `data` to `path` atomically: the old file (if any) stays whole until the new
+    one is complete. A target that exists but is not a regular file (/dev/null, a FIFO,
+    /dev/stdout) is written directly, never replaced. An OSError (read-only folder, full
+    disk, ...) leaves no temporary file behind and names `path`, not the temporary file."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        if path.exists() and not path.is_file():
+            if path.is_dir():
+                raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+            with open(path, "wb") as f:
+                f.write(data)
+            return path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise _named(e, path) from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         try:
             os.unlink(tmp)
-        except FileNotFoundError:
+        except OSError:
             pass
+        if isinstance(e, OSError):
+            raise _named(e, path) from None
         raise
     return path
+
+
+def _named(e: OSError, path: Path) -> OSError:
+    """The same kind of OSError (errno, subclass), naming the target file."""
+    if e.errno is None:
+        return OSError(errno.EIO, f"cannot write ({e})", str(path))
+    return OSError(e.errno, e.strerror or os.strerror(e.errno), str(path))
 
 
 def write_text(path: str | Path, text: str) -> Path:

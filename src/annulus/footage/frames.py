@@ -28,32 +28,55 @@ class Frame:
     problem: str = ""  # why image is None, or a note (e.g. "16-bit")
 
 
-def _to_grey(img: np.ndarray) -> np.ndarray:
-    if img.ndim == 3:
+def _to_grey(img: np.ndarray) -> np.ndarray | str:
+    """Grey float32 in 8-bit units, or why the image is not a scan this project reads."""
+    if img.dtype not in (np.uint8, np.uint16):
+        return f"unsupported pixel type {img.dtype} (expected 8- or 16-bit)"
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    elif img.ndim == 3 and img.shape[2] in (3, 4):
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2GRAY if img.shape[2] == 4 else cv2.COLOR_BGR2GRAY)
+    if img.ndim != 2 or img.size == 0:
+        return f"unsupported image layout {'x'.join(map(str, img.shape))}"
     if img.dtype == np.uint16:
         return img.astype(np.float32) * np.float32(1.0 / 257.0)
-    if img.dtype == np.uint8:
-        return img.astype(np.float32)
     return img.astype(np.float32)
 
 
-class FrameSource:
-    """A clip's frames in film-frame order. `numbers` lists every frame the clip holds."""
+MAX_FRAME_NUMBER = 10**9
 
-    def __init__(self, path: str | Path):
+
+class FrameSource:
+    """A clip's frames in film-frame order. `numbers` lists every frame the clip holds.
+
+    Files are ordered by the film-frame number in their names, not by name or listing order
+    (`frame_9.png` comes before `frame_000010.png`); two names with one number are an error.
+    `shape` (rows, columns), where given, is the size every frame must have (the camera's
+    scan); without it the first frame that decodes fixes it. A frame of another size, pixel
+    type or layout is yielded with `image=None` like an undecodable one."""
+
+    def __init__(self, path: str | Path, shape: tuple[int, int] | None = None):
         self.path = Path(path)
+        self.shape = None if shape is None else (int(shape[0]), int(shape[1]))
         self.video = self.path.is_file() and self.path.suffix.lower() in VIDEO_EXT
         if self.video:
-            cap = cv2.VideoCapture(str(self.path))
-            ok = cap.isOpened()
-            n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if ok else 0
-            ok = ok and cap.read()[0]
-            cap.release()
+            ok, n = False, 0.0
+            try:
+                cap = cv2.VideoCapture(str(self.path))
+                try:
+                    ok = cap.isOpened()
+                    n = cap.get(cv2.CAP_PROP_FRAME_COUNT) if ok else 0.0
+                    ok = ok and cap.read()[0]
+                finally:
+                    cap.release()
+            except cv2.error:
+                ok = False
             if not ok:
                 raise InputError("not a readable video file", self.path)
             self.files: list[Path] = []
-            self.numbers = list(range(max(n, 0)))
+            # the container's count is a hint (exact once the frames have been read)
+            n = int(n) if np.isfinite(n) and 0 < n <= 10**7 else 0
+            self.numbers = list(range(n))
             return
         if not self.path.exists():
             raise InputError("clip not found", self.path)
@@ -61,11 +84,17 @@ class FrameSource:
             raise InputError("expected a clip folder of frame_NNNNNN.png/.tif or a video file",
                              self.path)
         found: dict[int, Path] = {}
-        for p in self.path.iterdir():
+        try:
+            entries = list(self.path.iterdir())
+        except OSError as e:
+            raise InputError(f"cannot list the clip folder ({e.strerror})", self.path) from None
+        for p in entries:
             m = FRAME_RE.match(p.name)
             if not m:
                 continue
             k = int(m.group(1))
+            if k > MAX_FRAME_NUMBER:
+                raise InputError(f"frame number {k} out of range ({p.name})", self.path)
             if k in found:
                 raise InputError(f"duplicate frame number {k} ({found[k].name} and {p.name})",
                                  self.path)
@@ -87,38 +116,58 @@ class FrameSource:
         if self.video:
             yield from self._video()
             return
-        shape = None
+        shape = self.shape
         for k, f in zip(self.numbers, self.files):
             if wanted is not None and k not in wanted:
                 continue
             try:
+                if not f.is_file():
+                    yield Frame(k, None, "not a regular file")
+                    continue
                 if f.stat().st_size == 0:
                     yield Frame(k, None, "empty file")
                     continue
                 img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-            except (OSError, cv2.error):
-                img = None
-            if img is None:
+                g = None if img is None else _to_grey(img)
+            except (OSError, cv2.error, MemoryError, ValueError):
+                img = g = None
+            if img is None or g is None:
                 yield Frame(k, None, "unreadable or truncated image")
                 continue
-            g = _to_grey(img)
-            if shape is None:
-                shape = g.shape
-            elif g.shape != shape:
-                yield Frame(k, None, f"size {g.shape[1]}x{g.shape[0]} differs from the clip's "
-                                     f"{shape[1]}x{shape[0]}")
+            if isinstance(g, str):
+                yield Frame(k, None, g)
                 continue
-            yield Frame(k, g, "16-bit" if img.dtype == np.uint16 else "")
+            fr, shape = self._sized(k, g, shape, "16-bit" if img.dtype == np.uint16 else "")
+            yield fr
+
+    def _sized(self, k: int, g: np.ndarray, shape: tuple[int, int] | None, note: str
+               ) -> tuple[Frame, tuple[int, int]]:
+        if shape is None:
+            shape = g.shape
+        if g.shape != shape:
+            whose = "camera's scans" if self.shape is not None else "clip's first frame"
+            return Frame(k, None, f"size {g.shape[1]}x{g.shape[0]} differs from the {whose} "
+                                  f"{shape[1]}x{shape[0]}"), shape
+        return Frame(k, g, note), shape
 
     def _video(self) -> Iterator[Frame]:
         cap = cv2.VideoCapture(str(self.path))
         k = 0
+        shape = self.shape
         try:
             while True:
-                ok, img = cap.read()
-                if not ok:
+                try:
+                    ok, img = cap.read()
+                except cv2.error:
+                    ok = False
+                if not ok or img is None:
                     break
-                yield Frame(k, _to_grey(img))
+                g = _to_grey(img)
+                if isinstance(g, str):
+                    yield Frame(k, None, g)
+                else:
+                    fr, shape = self._sized(k, g, shape, "")
+                    yield fr
                 k += 1
         finally:
             cap.release()

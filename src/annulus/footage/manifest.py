@@ -42,12 +42,20 @@ def _clip_list(t: Table, key: str, folder: Path, path: Path, check: bool) -> tup
     clips = t.strings(key, default=[])
     root = folder.resolve()
     for c in clips:
+        shown = c if len(c) <= 80 else c[:77] + "..."
+        if not c.strip() or "\x00" in c:
+            raise t.error(key, f"clip path {shown!r} is empty or holds a NUL character")
         p = Path(c)
-        full = (folder / p).resolve()
-        if p.is_absolute() or (full != root and root not in full.parents):
-            raise t.error(key, f"clip path {c!r} escapes the manifest's folder")
-        if check and not full.is_dir():
-            raise t.error(key, f"clip folder {c!r} not found")
+        try:
+            full = (folder / p).resolve()
+            if p.is_absolute() or (full != root and root not in full.parents):
+                raise t.error(key, f"clip path {shown!r} escapes the manifest's folder")
+            is_dir = full.is_dir()
+        except (OSError, ValueError) as e:
+            why = getattr(e, "strerror", None) or str(e)
+            raise t.error(key, f"clip path {shown!r} is not a usable path ({why})") from None
+        if check and not is_dir:
+            raise t.error(key, f"clip folder {shown!r} not found")
     return clips
 
 

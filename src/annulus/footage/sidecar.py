@@ -18,21 +18,27 @@ _INTR = ("focal_length_mm", "pixel_pitch_mm", "principal_point_px", "radial_k1",
          "picture_columns")
 _POSE = ("position_ft", "look_at_ft", "image_up")
 _MARKS = ("release_lamp_ft", "timing_lamp_box_px", "timing_period_s", "timing_pulse_s")
+# Bounds far outside any real camera or building: they only keep the arithmetic finite.
+MAX_FT = 1.0e5
 
 
 def _intrinsics(t: Table | None, base: Intrinsics) -> Intrinsics:
     if t is None:
         return base
     t.unknown(set(_INTR))
-    cols = t.vector("picture_columns", 2, base.picture_columns)
+    cols = t.vector("picture_columns", 2, base.picture_columns, bound=1.0e6)
     if any(c != int(c) for c in cols):
         raise t.error("picture_columns", f"expected whole column numbers, got {list(cols)}")
     intr = Intrinsics(
-        focal_length_mm=t.number("focal_length_mm", base.focal_length_mm, positive=True),
-        pixel_pitch_mm=t.number("pixel_pitch_mm", base.pixel_pitch_mm, positive=True),
-        principal_point_px=t.vector("principal_point_px", 2, base.principal_point_px),
+        focal_length_mm=t.number("focal_length_mm", base.focal_length_mm, positive=True,
+                                 lo=0.1, hi=1.0e5),
+        pixel_pitch_mm=t.number("pixel_pitch_mm", base.pixel_pitch_mm, positive=True,
+                                lo=1.0e-5, hi=10.0),
+        principal_point_px=t.vector("principal_point_px", 2, base.principal_point_px,
+                                    bound=1.0e6),
         radial_k1=t.number("radial_k1", base.radial_k1, lo=-1.0, hi=1.0),
-        nominal_fps=t.number("nominal_fps", base.nominal_fps, positive=True, hi=1.0e5),
+        nominal_fps=t.number("nominal_fps", base.nominal_fps, positive=True, lo=0.1,
+                             hi=1.0e5),
         picture_columns=(int(cols[0]), int(cols[1])),
         width_px=base.width_px, height_px=base.height_px)
     c0, c1 = intr.picture_columns
@@ -48,16 +54,17 @@ def _pose(t: Table | None, base: Pose) -> Pose:
     if t is None:
         return base
     t.unknown(set(_POSE))
-    pose = Pose(t.vector("position_ft", 3, base.position_ft),
-                t.vector("look_at_ft", 3, base.look_at_ft),
-                t.vector("image_up", 3, base.image_up))
+    pose = Pose(t.vector("position_ft", 3, base.position_ft, bound=MAX_FT),
+                t.vector("look_at_ft", 3, base.look_at_ft, bound=MAX_FT),
+                t.vector("image_up", 3, base.image_up, bound=1.0e6))
     f = np.subtract(pose.look_at_ft, pose.position_ft)
     nf = np.linalg.norm(f)
-    if nf == 0:
+    if nf < 1.0e-6:
         raise t.error("look_at_ft", "equals position_ft")
     up = np.asarray(pose.image_up)
     # within 1 deg of the line of sight the image's roll is ill-defined
-    if np.linalg.norm(up) == 0 or np.linalg.norm(np.cross(up, f / nf)) < 0.0175 * np.linalg.norm(up):
+    if np.linalg.norm(up) < 1.0e-6 or \
+            np.linalg.norm(np.cross(up, f / nf)) < 0.0175 * np.linalg.norm(up):
         raise t.error("image_up", "is zero or (nearly) parallel to the line of sight")
     return pose
 
@@ -72,10 +79,11 @@ def _marks(t: Table | None, base: Marks, intr: Intrinsics) -> Marks:
     x0, y0, x1, y1 = (int(b) for b in box)
     if not (0 <= x0 < x1 <= intr.width_px and 0 <= y0 < y1 <= intr.height_px):
         raise t.error("timing_lamp_box_px", "must be x0 < x1, y0 < y1 inside the frame")
-    marks = Marks(release_lamp_ft=t.vector("release_lamp_ft", 3, base.release_lamp_ft),
+    marks = Marks(release_lamp_ft=t.vector("release_lamp_ft", 3, base.release_lamp_ft,
+                                           bound=MAX_FT),
                   timing_lamp_box_px=(x0, y0, x1, y1),
                   timing_period_s=t.number("timing_period_s", base.timing_period_s,
-                                           positive=True),
+                                           positive=True, hi=60.0),
                   timing_pulse_s=t.number("timing_pulse_s", base.timing_pulse_s, positive=True))
     if marks.timing_pulse_s >= marks.timing_period_s:
         raise t.error("timing_pulse_s", "must be shorter than timing_period_s")
@@ -111,7 +119,7 @@ def camera_for_clip(clip_dir: str | Path, profile: str | None) -> CameraSpec:
     """The clip's sidecar where there is one (checked against `profile`), else the profile."""
     side = Path(clip_dir) / SIDECAR
     if side.exists():
-        return read_sidecar(side, profile)
+        return parse_sidecar(load_toml(side), side, profile)
     if profile is None:
         raise InputError("no camera.toml in the clip and no --camera profile given", clip_dir)
     return camera_profile(profile)

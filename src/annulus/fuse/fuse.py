@@ -195,7 +195,9 @@ def fuse_drop(manifest_path: str | Path, workers: int = 1, progress: bool = Fals
             continue
         tracks[spec.profile] = ct
     if not tracks:
-        raise InputError("none of the manifest's clips could be read", manifest_path)
+        why = "; ".join(notes)
+        raise InputError("none of the manifest's clips could be read"
+                         + (f" ({why})" if why else ""), manifest_path)
     fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3, paper_from_s,
                      notes)
     fd.used["missing"] = missing

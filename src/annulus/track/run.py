@@ -27,7 +27,9 @@ from annulus.world.registry import CameraSpec, Model
 
 COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_deg",
            "light_x_px", "light_y_px", "range_ft", "alpha_light_deg", "alpha_ellipse_deg",
-           "alpha_t_deg", "sigma_alpha_deg", "phase_deg", "roll_deg"]
+           "alpha_t_deg", "sigma_alpha_deg", "phase_deg", "roll_deg",
+           # the two tilt estimates apart, for the light-against-ellipse check (diagnosis)
+           "phase_light_deg", "phase_ellipse_deg", "sigma_light_deg", "sigma_ellipse_deg"]
 STATUSES = ("ok", "partial", "no_model", "no_light", "damaged", "release_segment")
 
 
@@ -76,8 +78,12 @@ def _measure(frame: Frame, job: _Job, prior):
     return row, prior, jpeg
 
 
+def _scan_shape(spec: CameraSpec) -> tuple[int, int]:
+    return spec.intrinsics.height_px, spec.intrinsics.width_px
+
+
 def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
-    src = FrameSource(job.path)
+    src = FrameSource(job.path, _scan_shape(job.spec))
     wanted = set(job.numbers)
     prior = None
     out = []
@@ -87,18 +93,20 @@ def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
     return out
 
 
-def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: CameraSpec):
+def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: CameraSpec,
+                  lit_number: int | None = None):
     """The release lamp's pixel: the spot that goes dark between the first frame and the last
     frame of the first scanned segment (after release), so that a static bright feature near
     where the sidecar puts the lamp is not taken for it; the first frame alone if the clip
     has no later frame of its first segment."""
     nums = np.asarray(src.numbers)
     cols = spec.intrinsics.picture_columns
+    k0 = int(nums[0]) if lit_number is None or not len(nums) else lit_number
     if len(nums) > 2 and not src.video:
         gaps = np.flatnonzero(np.diff(nums) > 1)
         last = int(nums[gaps[0]] if len(gaps) else nums[-1])
         dark = next(iter(src.iter_numbers({last})), None)
-        if dark is not None and dark.image is not None and last != nums[0]:
+        if dark is not None and dark.image is not None and last > k0:
             return marks.find_lamp_by_change(lit, dark.image, guess, picture=cols)
     return marks.find_lamp(lit, guess, picture=cols)
 
@@ -106,16 +114,28 @@ def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: Ca
 def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
               progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
     """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
-    src = FrameSource(path)
+    src = FrameSource(path, _scan_shape(spec))
     numbers = list(src.numbers)
     cam = Camera.from_spec(spec)
-    # The first frame (before release: the lamp is lit) fixes the release lamp's pixel.
+    # The first frame that can be read (before release: the lamp is lit) fixes the release
+    # lamp's pixel and the gate-weave reference; damaged frames before it are only flagged.
     it = iter(src)
-    first = next(it)
+    head: list[Frame] = []
+    first = None
+    for fr in it:
+        if fr.image is not None:
+            first = fr
+            break
+        head.append(fr)
+    if first is None:
+        if not head:
+            raise InputError("no frames", path)
+        h, w = _scan_shape(spec)
+        raise InputError(f"none of the {len(head)} frames could be read as a {w}x{h} "
+                         f"8- or 16-bit scan (frame {head[0].number}: {head[0].problem})",
+                         path)
     guess = cam.project(np.asarray(spec.marks.release_lamp_ft, float))
-    lamp_xy = None
-    if first.image is not None:
-        lamp_xy = _release_lamp(src, first.image, guess, spec)
+    lamp_xy = _release_lamp(src, first.image, guess, spec, first.number)
     ref = None
     if first.image is not None:
         if spec.kind == "side":
@@ -125,16 +145,22 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         ref = reference(first.image, spec.intrinsics.picture_columns,
                         spec.intrinsics.principal_point_px)
     job0 = _Job(str(path), (), spec, None if lamp_xy is None else tuple(lamp_xy), jpeg, ref)
+    rows, jpegs = [], []
+    for fr in head:
+        row, _, jp = _measure(fr, job0, None)
+        rows.append(row)
+        jpegs.append(jp)
     row0, prior, jpeg0 = _measure(first, job0, None)
-    rows, jpegs = [row0], [jpeg0]
-    rest = numbers[1:]
+    rows.append(row0)
+    jpegs.append(jpeg0)
+    rest = numbers[len(head) + 1:]
     if src.video or workers <= 1 or len(rest) < 4 * workers:
         for i, fr in enumerate(it):
             row, prior, jp = _measure(fr, job0, prior)
             rows.append(row)
             jpegs.append(jp)
             if progress and i % 200 == 0:
-                print(f"\r{Path(path).name}: frame {fr.number} ({i + 2}/{len(numbers)})",
+                print(f"\r{Path(path).name}: frame {fr.number} ({len(rows)}/{len(numbers)})",
                       end="", file=sys.stderr)
     else:
         chunks = np.array_split(np.asarray(rest), workers * 4)
@@ -170,10 +196,12 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock |
         if col not in raw:
             raw[col] = np.nan
     usable = good & np.isfinite(raw.box_level.to_numpy())
-    clock = fit_clock(frames[usable], raw.box_level.to_numpy()[usable],
-                      np.nan_to_num(raw.lamp_level.to_numpy()[usable]),
-                      spec.intrinsics.nominal_fps, spec.marks.timing_period_s,
-                      spec.marks.timing_pulse_s)
+    clock = None
+    if usable.sum() >= 3:
+        clock = fit_clock(frames[usable], raw.box_level.to_numpy()[usable],
+                          np.nan_to_num(raw.lamp_level.to_numpy()[usable]),
+                          spec.intrinsics.nominal_fps, spec.marks.timing_period_s,
+                          spec.marks.timing_pulse_s)
     if clock is None:
         notes.append("no timing-lamp pulses: frame times from the nominal rate, t = 0 unknown")
         t = (frames - frames[0]) / spec.intrinsics.nominal_fps
@@ -235,5 +263,8 @@ def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 
     raw, jpegs = read_clip(path, spec, workers, jpeg, progress)
     if raw.empty:
         raise InputError("no frames", path)
+    if (raw.status2d == "damaged").all():
+        raise InputError(f"every one of the {len(raw)} frames is damaged (unreadable, or all "
+                         "black or white)", path)
     order = np.argsort(raw.frame.to_numpy(), kind="stable")
     return analyse_clip(raw, spec, model), [jpegs[i] for i in order]

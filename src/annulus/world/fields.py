@@ -98,8 +98,9 @@ class Table:
             raise self.error(key, f"unknown value {v!r} (expected one of {', '.join(choices)})")
         return v
 
-    def vector(self, key: str, n: int, default: tuple[float, ...] | None = None
-               ) -> tuple[float, ...]:
+    def vector(self, key: str, n: int, default: tuple[float, ...] | None = None, *,
+               bound: float | None = None) -> tuple[float, ...]:
+        """n finite numbers; each within +-bound when given."""
         v = self._get(key, default, True)
         if not isinstance(v, (list, tuple)) or len(v) != n:
             raise self.error(key, f"expected an array of {n} numbers, got {v!r}")
@@ -107,6 +108,8 @@ class Table:
         for x in v:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
                 raise self.error(key, f"expected {n} finite numbers, got {v!r}")
+            if bound is not None and abs(x) > bound:
+                raise self.error(key, f"each number must be within +-{bound:g}, got {v!r}")
             out.append(float(x))
         return tuple(out)
 
