@@ -1,9 +1,13 @@
-"""annulus-drop end to end on a short rendered drop: every output file and its schema, and
-the recording's entities read back with rerun's own reader."""
+"""annulus-drop end to end on a short rendered drop: every output file and its schema, the
+recording's entities read back with rerun's own reader, the stage cache (a re-run reuses
+every finished stage and writes the same files; a changed frame re-tracks only its clip), and
+a campaign of two drops."""
 
 import json
+import shutil
 from pathlib import Path
 
+import cv2
 import pandas as pd
 import pytest
 
@@ -24,14 +28,23 @@ def short_drop(tmp_path_factory):
     return out
 
 
-def test_drop_outputs(short_drop, tmp_path, capsys):
+OUTPUTS = ("tracks/mitchel10.csv", "tracks/milliken6.csv", "fused.csv", "bias.json", "fit.json",
+           "report.md", "alpha_vs_impact.png", "alpha_beta.png", "residuals.png",
+           "diagnosis.json", "diagnosis.png")
+
+
+@pytest.fixture(scope="module")
+def first_run(short_drop, tmp_path_factory):
+    res = tmp_path_factory.mktemp("first") / "res"
+    assert main([str(short_drop / "manifest.toml"), "--out", str(res), "--rerun"]) == 0
+    return res
+
+
+def test_drop_outputs(first_run):
     from rerun.chunk import RrdReader
 
-    res = tmp_path / "res"
-    assert main([str(short_drop / "manifest.toml"), "--out", str(res), "--rerun"]) == 0
-    for f in ("tracks/mitchel10.csv", "tracks/milliken6.csv", "fused.csv", "bias.json",
-              "fit.json", "report.md", "alpha_vs_impact.png", "alpha_beta.png",
-              "residuals.png", "drop.rrd"):
+    res = first_run
+    for f in (*OUTPUTS, "drop.rrd"):
         assert (res / f).is_file(), f
     fused = pd.read_csv(res / "fused.csv")
     assert list(fused.columns) == ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg",
@@ -40,11 +53,105 @@ def test_drop_outputs(short_drop, tmp_path, capsys):
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit
     assert set(fit["params"]["Cdyn"]) >= {"value", "sigma"}
+    diag = json.loads((res / "diagnosis.json").read_text())
+    assert {"named_cause", "baseline", "extended", "gain", "candidates", "evidence"} <= set(diag)
+    assert {"rms_deg", "C_dyn"} <= set(diag["baseline"]) and isinstance(diag["evidence"], str)
+    assert all({"effect", "delta_bic"} <= set(c) for c in diag["candidates"])
+    if diag["extended"] is not None:
+        assert {"effect", "params", "rms_deg", "C_dyn"} <= set(diag["extended"])
+        assert {"rms_ratio", "delta_bic"} <= set(diag["gain"])
     report = (res / "report.md").read_text()
     assert "C_dyn" in report and "![alpha_vs_impact](alpha_vs_impact.png)" in report
-    paths = {str(p) for p in RrdReader(res / "drop.rrd").store().schema().entity_paths()}
-    for p in ("/track/alpha_t/fused", "/track/alpha_t/mitchel10", "/sim/alpha_t"):
-        assert p in paths
+    assert "## Discrepancy diagnosis" in report and "![diagnosis](diagnosis.png)" in report
+    reader = RrdReader(res / "drop.rrd")
+    assert reader.blueprints(), "no default blueprint"
+    paths = {str(p) for p in reader.store().schema().entity_paths()}
+    for p in ("/track/alpha_t/fused", "/track/alpha_t/mitchel10", "/track/phase/fused",
+              "/track/roll/milliken6", "/sim/alpha_t", "/sim/phase", "/sim/roll",
+              "/camera/mitchel10/image", "/camera/mitchel10/annulus", "/camera/mitchel10/light",
+              "/camera/milliken6/image", "/camera/milliken6/fiducial", "/world/body",
+              "/world/body/shape/mesh", "/world/sim_body", "/world/path/measured",
+              "/world/path/sim", "/world/cameras", "/world/building/net"):
+        assert p in paths, p
+
+
+@pytest.fixture
+def counted(monkeypatch):
+    """Calls of the tracker (profiles) and of the single-drop fit."""
+    import annulus.match
+    import annulus.track.run
+
+    calls = {"track": [], "fit": 0}
+    track, fit = annulus.track.run.track_clip, annulus.match.fit_drop
+
+    def count_track(path, spec, *a, **kw):
+        calls["track"].append(spec.profile)
+        return track(path, spec, *a, **kw)
+
+    def count_fit(*a, **kw):
+        calls["fit"] += 1
+        return fit(*a, **kw)
+
+    monkeypatch.setattr(annulus.track.run, "track_clip", count_track)
+    monkeypatch.setattr(annulus.match, "fit_drop", count_fit)
+    return calls
+
+
+def test_rerun_reuses_finished_stages(first_run, short_drop, tmp_path, counted):
+    res = tmp_path / "res"
+    shutil.copytree(first_run, res)
+    before = {f: (res / f).read_bytes() for f in OUTPUTS}
+    for f in OUTPUTS:
+        (res / f).unlink()
+    assert main([str(short_drop / "manifest.toml"), "--out", str(res)]) == 0
+    assert counted == {"track": [], "fit": 0}
+    for f in OUTPUTS:
+        assert (res / f).read_bytes() == before[f], f
+
+
+def test_changed_frame_retracks_only_its_clip(first_run, short_drop, tmp_path, counted):
+    footage, res = tmp_path / "drop", tmp_path / "res"
+    shutil.copytree(short_drop, footage)  # elsewhere: the cache is keyed by content
+    shutil.copytree(first_run, res)
+    frame = sorted((footage / "clips" / "milliken6").glob("frame_*.png"))[-20]
+    img = cv2.imread(str(frame), cv2.IMREAD_UNCHANGED)
+    img[700:704, 900:904] = 255 - img[700:704, 900:904]
+    assert cv2.imwrite(str(frame), img)
+    assert main([str(footage / "manifest.toml"), "--out", str(res)]) == 0
+    assert counted["track"] == ["milliken6"]
+    assert len(list((res / ".cache" / "track").glob("*.json"))) == 3
+    assert len(list((res / ".cache" / "fuse").glob("*.json"))) == 2
+
+
+def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
+    """Drop 16 (1.32 rps, its stages reused) and drop 26 of the paper's campaign (model 3 at
+    2.61 rps): each drop's folder, campaign.json with model 3's campaign fit and C_dyn
+    against roll rate, the figure and campaign.md."""
+    second = tmp_path / "drop26"
+    d = load_description(ROOT / "pipelines" / "paper" / "drop26.toml")
+    render_drop(plan_drop(d, ["mitchel10", "milliken6"], (3.5, 5.0)), second, workers=2,
+                progress=False)
+    out = tmp_path / "camp"
+    shutil.copytree(first_run / ".cache", out / ".cache")
+    assert main([str(short_drop / "manifest.toml"), str(second / "manifest.toml"),
+                 "--out", str(out)]) == 0
+    assert sorted(counted["track"]) == ["milliken6", "mitchel10"]  # drop 26's clips only
+    for f in ("drop16/report.md", "drop26/report.md", "drop26/fit.json", "campaign.json",
+              "campaign.md", "cdyn_vs_roll.png"):
+        assert (out / f).is_file(), f
+    doc = json.loads((out / "campaign.json").read_text())
+    rows = {r["drop"]: r for r in doc["cdyn_vs_roll"]}
+    assert set(rows) == {"drop16", "drop26"}
+    assert rows["drop16"]["p_rps"] == pytest.approx(1.32, abs=0.03)
+    assert rows["drop26"]["p_rps"] == pytest.approx(2.61, abs=0.05)
+    camp = doc["campaigns"]["model3"]
+    assert camp["drops"] == ["drop16", "drop26"] and camp["campaign_fit"] is not None
+    assert set(camp["campaign_fit"]["params"]) == {"Cdyn", "Cmalpha", "CLalpha"}
+    assert doc["named_cause"] in ("magnus", "none")
+    assert doc["named_cause"] == camp["diagnosis"]["named_cause"]
+    assert {"cdyn_vs_roll", "gain", "evidence"} <= set(camp["diagnosis"])
+    md = (out / "campaign.md").read_text()
+    assert "![cdyn_vs_roll](cdyn_vs_roll.png)" in md and "drop26/report.md" in md
 
 
 def test_missing_manifest_is_exit_2(tmp_path, capsys):

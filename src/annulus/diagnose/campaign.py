@@ -66,11 +66,7 @@ def _fit(inps: list[DiagnosisInput], starts: list[dict], ext: Extension,
         return out
 
     def drop_r(j, th):
-        try:
-            r = residuals(inps[j].data, model_xi(inps[j], th, ext))
-        except (ZeroDivisionError, FloatingPointError, ValueError):
-            r = np.full(2 * inps[j].data.n, np.nan)
-        return np.where(np.isfinite(r), r, 1e3)
+        return residuals(inps[j].data, model_xi(inps[j], th, ext))
 
     cache = {}
 

@@ -28,7 +28,6 @@ from annulus.match.uncertainty import ar_time, integrated_time, safe_inverse
 from annulus.physics.sixdof import SimParams
 
 DT_S = 5.0e-3
-BAD_RESIDUAL = 1e3
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg")
 CLALPHA_SIGMA = 0.1   # as match.fit.CLALPHA_PRIOR_SIGMA
 
@@ -99,13 +98,7 @@ class _Problem:
         return self._r
 
     def _residuals(self, th):
-        # A trial far outside the physical range (the body tumbling, the speed through
-        # zero) is a step the optimiser must reject, not an error.
-        try:
-            r = residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
-        except (ZeroDivisionError, FloatingPointError, ValueError):
-            r = np.full(2 * len(self.sel), np.nan)
-        return np.where(np.isfinite(r), r, BAD_RESIDUAL)
+        return residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
 
     def fun(self, x):
         r = self.data_r(x)

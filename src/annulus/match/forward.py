@@ -39,6 +39,7 @@ ICS = ("alpha0_x_deg", "alpha0_y_deg", "cone_x_deg", "cone_y_deg")
 NAMES = COEFFS + ICS
 CARRIED = NAMES + ("p_rps",)   # parameters whose uncertainty the covariance carries
 FIT_DT_S = 2.0e-3
+BAD_RESIDUAL = 1e3
 # Forward-difference steps for the Jacobian: small against the parameters' own scale, large
 # against the integrator's rounding (the responses are smooth on this scale).
 STEPS = {"Cdyn": 1e-3, "Cmalpha": 1e-4, "CLalpha": 2e-3, "alpha0_x_deg": 0.01,
@@ -138,8 +139,12 @@ def simulate_xi(sp: SimParams, t_s: np.ndarray) -> np.ndarray:
     against the c.g.'s path over the ground (the same as WORLD.md's air-relative alpha_t in
     still air; in an air current the measured one carries the steady tilt between the two).
     Run to sp.t_max_s, not stopped at the net: a trial that reaches the net a frame early
-    must not clip the last frames."""
-    traj = simulate(sp, stop_at_net=False)
+    must not clip the last frames. A trial far outside the physical range (the body
+    tumbling, the speed through zero) gives NaN, which `residuals` makes a step to reject."""
+    try:
+        traj = simulate(sp, stop_at_net=False)
+    except (ZeroDivisionError, FloatingPointError, ValueError):
+        return np.full(np.shape(t_s), np.nan + 0j)
     _, v, R, _ = traj.states_at(t_s)
     alpha, phase = attitude_angles(R, v)
     return np.degrees(alpha) * np.exp(1j * phase)
@@ -151,9 +156,11 @@ def predict(data: DropData, theta: dict[str, float]) -> np.ndarray:
 
 
 def residuals(data: DropData, xi_sim: np.ndarray) -> np.ndarray:
-    """Weighted residuals [Re, Im] of (ξ_obs - ξ_sim)/σ, length 2n."""
+    """Weighted residuals [Re, Im] of (ξ_obs - ξ_sim)/σ, length 2n (`BAD_RESIDUAL` where the
+    simulation failed, so the optimiser rejects the step)."""
     d = (data.xi_deg - xi_sim) / data.sigma_deg
-    return np.concatenate([d.real, d.imag])
+    r = np.concatenate([d.real, d.imag])
+    return np.where(np.isfinite(r), r, BAD_RESIDUAL)
 
 
 def jacobian(data: DropData, theta: dict[str, float], free: list[str],

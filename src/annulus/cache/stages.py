@@ -1,0 +1,262 @@
+"""annulus-drop's stages with the cache in front: each clip's tracking, the fusion, the fit
+and the campaign fit are looked up by the content of their inputs before they are run, and
+stored as soon as they finish, so an interrupted run loses only the stage it was in.
+
+Keys (see `annulus.cache.store`), besides each stage's code digest:
+
+- track: the clip's content digest, the sidecar's CameraSpec, the model, and the worker count
+  (the chunking decides where each chunk's search starts from scratch);
+- fuse: each clip's track key (or why it is missing), the manifest's fields (not its path),
+  paper_from_s;
+- fit: the DropData (fused samples, model, roll rate) and the fit options;
+- campaign: the drops' DropData and the options.
+
+`DropStages.fuse` does what `annulus.fuse.fuse.fuse_drop` does (same notes and errors for
+missing or unreadable clips; keep the two in step) with `track_clip` and `fuse_tracks`
+behind the cache.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import annulus.track.run as track_run
+from annulus.cache.store import StageCache, clip_digest, code_digest, key_of
+from annulus.errors import InputError
+
+BASE = ("__init__.py", "errors.py", "cache")
+TRACK_CODE = (*BASE, "track", "geometry", "footage", "world", "physics")
+FUSE_CODE = (*TRACK_CODE, "fuse")
+FIT_CODE = (*BASE, "match", "physics", "world")
+
+
+class DropStages:
+    """The cached stages of annulus-drop.
+
+    Parameters
+    ----------
+    cache_dir : path or None
+        The cache's folder (annulus-drop: DIR/.cache); None runs every stage.
+    workers : int
+        Worker processes for tracking.
+    progress : bool
+        Progress and cache messages on stderr.
+    client : distributed.Client or None
+        Run the stages on this Dask cluster (`annulus.cluster`); results come back here and
+        are cached here. `workers` still sets how each clip is split (4 x workers frame
+        ranges), so the results are those of a local run with as many workers.
+    """
+
+    def __init__(self, cache_dir: str | Path | None, workers: int = 1, progress: bool = True,
+                 client=None):
+        self.workers = workers
+        self.progress = progress
+        self.client = client
+        self.pending: dict = {}  # started on the cluster, collected by the stage's method
+        self._plans: dict = {}
+        self._fused: dict = {}
+        self.cache = StageCache(cache_dir, log=self._say)
+        self.clip_folders: dict[str, Path] = {}
+        self.keys: dict[str, str] = {}
+
+    def _say(self, msg: str) -> None:
+        if self.progress:
+            print(msg, file=sys.stderr)
+
+    def run(self, fn, *args, **kw):
+        """fn(*args, **kw): on the cluster with a client (the result comes back here)."""
+        if self.client is None:
+            return fn(*args, **kw)
+        return self.client.submit(fn, *args, pure=False, **kw).result()
+
+    def prefetch(self, tag, fn, *args, **kw) -> None:
+        """With a client, start fn(*args, **kw) on the cluster now; `take(tag, ...)` collects
+        it. Without one, nothing (take computes it)."""
+        if self.client is not None:
+            self.pending[tag] = self.client.submit(fn, *args, pure=False, **kw)
+
+    def take(self, tag, fn, *args, **kw):
+        """The result of what `prefetch(tag, ...)` started, else fn(*args, **kw) (`run`)."""
+        fut = self.pending.pop(tag, None)
+        return fut.result() if fut is not None else self.run(fn, *args, **kw)
+
+    def _track_key(self, folder: Path, spec, model) -> str | None:
+        if not self.cache.enabled:
+            return None
+        try:
+            digest = clip_digest(folder, self.cache.memo_dir)
+        except OSError as e:
+            self._say(f"annulus-drop: {folder}: not hashed ({e}); tracking uncached")
+            return None
+        return key_of({"stage": "track", "code": code_digest(TRACK_CODE), "clip": digest,
+                       "spec": spec, "model": model, "workers": self.workers})
+
+    def submit_tracks(self, manifest_path: str | Path) -> None:
+        """With a client, start planning every clip of the manifest that is not cached
+        (`annulus.cluster`); `start_tracks` then submits their frame ranges. Clips that
+        cannot be read are left to `fuse`, which notes why."""
+        from annulus.cluster import submit_plan
+        from annulus.footage.manifest import read_manifest
+        from annulus.footage.sidecar import read_sidecar
+
+        if self.client is None:
+            return
+        m = read_manifest(manifest_path, check_clips=False)
+        for folder in m.clip_dirs().values():
+            if not folder.is_dir():
+                continue
+            try:
+                spec = read_sidecar(folder)
+            except InputError:
+                continue
+            key = self._track_key(folder, spec, m.model)
+            if key is not None and self.cache.folder is not None and \
+                    (self.cache.folder / "track" / f"{key}.json").is_file():
+                continue
+            self._plans[str(folder)] = (submit_plan(self.client, folder, spec, self.workers),
+                                        spec, m.model, key)
+
+    def start_tracks(self) -> None:
+        """Submit the frame ranges of every clip `submit_tracks` planned."""
+        from annulus.cluster import submit_rest
+
+        by_model: dict = {}
+        for tag, (fut, spec, model, key) in self._plans.items():
+            by_model.setdefault(model, {})[tag] = (fut, spec, key)
+        for model, group in by_model.items():
+            futs = submit_rest(self.client, {t: v[0] for t, v in group.items()},
+                               {t: v[1] for t, v in group.items()}, model)
+            for t, f in futs.items():
+                self.pending[("track", t)] = (f, group[t][2])
+        self._plans.clear()
+
+    def track(self, folder: Path, spec, model):
+        """One clip's ClipTrack (annulus.track.run.track_clip), and its cache key."""
+        if ("track", str(folder)) not in self.pending and str(folder) in self._plans:
+            self.start_tracks()
+        started = self.pending.pop(("track", str(folder)), None)
+        if started is not None:
+            fut, key = started
+            ct = fut.result()
+            if key is not None:
+                self.cache.put("track", key, ct, {"clip": str(folder), "profile": spec.profile})
+            return ct, key
+        key = self._track_key(folder, spec, model)
+        if key is not None:
+            hit = self.cache.get("track", key)
+            if hit is not None:
+                self._say(f"annulus-drop: {spec.profile}: tracking reused from the cache")
+                return hit, key
+        if self.client is not None:
+            from annulus.cluster import track_clip
+
+            ct = track_clip(self.client, folder, spec, model, self.workers)
+        else:
+            ct, _ = track_run.track_clip(folder, spec, model, workers=self.workers,
+                                         progress=self.progress)
+        if key is not None:
+            self.cache.put("track", key, ct, {"clip": str(folder), "profile": spec.profile})
+        return ct, key
+
+    def fuse(self, manifest_path: str | Path, paper_from_s: float = 3.0):
+        """Track every clip the manifest names and fuse them: a FusedDrop."""
+        from annulus.footage.manifest import read_manifest
+        from annulus.footage.sidecar import read_sidecar
+        from annulus.fuse.fuse import fuse_tracks
+
+        memo = (str(manifest_path), paper_from_s)
+        if memo in self._fused:
+            return self._fused[memo]
+        m = read_manifest(manifest_path, check_clips=False)
+        tracks, notes, missing, inputs = {}, [], [], []
+        for rel, folder in m.clip_dirs().items():
+            if not folder.is_dir():
+                notes.append(f"{rel}: clip folder missing, not used")
+                missing.append(rel)
+                inputs.append([rel, "missing"])
+                continue
+            try:
+                spec = read_sidecar(folder)
+                ct, key = self.track(folder, spec, m.model)
+            except InputError as e:
+                notes.append(f"{rel}: not read ({e})")
+                missing.append(rel)
+                inputs.append([rel, f"error: {e}"])
+                continue
+            tracks[spec.profile] = ct
+            self.clip_folders[spec.profile] = folder
+            inputs.append([rel, key])
+        if not tracks:
+            why = "; ".join(notes)
+            raise InputError("none of the manifest's clips could be read"
+                             + (f" ({why})" if why else ""), manifest_path)
+        key = None
+        if self.cache.enabled and all(k is not None for _, k in inputs):
+            key = key_of({"stage": "fuse", "code": code_digest(FUSE_CODE), "clips": inputs,
+                          "manifest": dataclasses.replace(m, path=None),
+                          "paper_from_s": paper_from_s, "notes": notes})
+            hit = self.cache.get("fuse", key)
+            if hit is not None:
+                self._say(f"annulus-drop: {m.id}: fusion reused from the cache")
+                self.keys["fuse"] = key
+                self._fused[memo] = hit
+                return hit
+        fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3, paper_from_s,
+                         notes)
+        fd.used["missing"] = missing
+        if key is not None:
+            self.cache.put("fuse", key, fd, {"manifest": str(manifest_path)})
+            self.keys["fuse"] = key
+        self._fused[memo] = fd
+        return fd
+
+    def cached(self, stage: str, compute, material, code: tuple[str, ...] = FIT_CODE,
+               about: dict | None = None):
+        """compute() unless a result for `material` (what it depends on, any codec-ready
+        value) and the `code` packages' digest is stored under `stage`."""
+        key = None
+        if self.cache.enabled:
+            key = self._key(stage, material, code)
+            hit = self.cache.get(stage, key)
+            if hit is not None:
+                self._say(f"annulus-drop: {stage} reused from the cache")
+                return hit
+        value = compute()
+        if key is not None:
+            self.cache.put(stage, key, value, about)
+        return value
+
+    @staticmethod
+    def _key(stage: str, material, code: tuple[str, ...] = FIT_CODE) -> str:
+        return key_of({"stage": stage, "code": code_digest(code), "material": material})
+
+    def fit(self, data, **options):
+        """annulus.match.fit_drop(data, **options), cached by the data's content."""
+        import annulus.match
+
+        material = {"data": data, "options": options}
+        return self.cached(
+            "fit", lambda: self.take(("fit", self._key("fit", material)),
+                                     annulus.match.fit_drop, data, **options),
+            material, about={"n": data.n, "model": data.model.id})
+
+    def prefetch_fit(self, data, **options) -> None:
+        """With a client, start `fit(data, **options)` on the cluster unless it is cached."""
+        import annulus.match
+
+        if self.client is None:
+            return
+        key = self._key("fit", {"data": data, "options": options})
+        if self.cache.folder is not None and (self.cache.folder / "fit" / f"{key}.json").is_file():
+            return
+        self.prefetch(("fit", key), annulus.match.fit_drop, data, **options)
+
+    def campaign(self, datas: list, **options):
+        """annulus.match.fit_campaign(datas, **options), cached by the drops' data."""
+        import annulus.match
+
+        return self.cached("campaign",
+                           lambda: self.run(annulus.match.fit_campaign, datas, **options),
+                           {"data": datas, "options": options}, about={"drops": len(datas)})
