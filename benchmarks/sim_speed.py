@@ -10,8 +10,8 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from annulus.physics.sixdof import SimParams, simulate  # noqa: E402
-from annulus.world import model  # noqa: E402
+from annulus.physics.sixdof import SimParams, simulate
+from annulus.world import model
 
 
 def main() -> None:

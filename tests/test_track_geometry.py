@@ -28,8 +28,8 @@ def exact_measurements(traj, cam, m, times, sig=0.02):
         lx, ly = cam.project(c + m.light_depth_in * IN * xb)
         p0, p1 = cam.project(c), cam.project(c + 5.5 * IN * yb)
         fid = math.degrees(math.atan2(p1[1] - p0[1], p1[0] - p0[0]))
-        row = dict(frame=k, t_s=times[k], light_x_px=lx, light_y_px=ly, sig_light_px=sig,
-                   fid_deg=fid)
+        row = {"frame": k, "t_s": times[k], "light_x_px": lx, "light_y_px": ly, "sig_light_px": sig,
+                   "fid_deg": fid}
         for pre, e in (("", eo), ("in_", ei)):
             for key, val, s in zip(("cx_px", "cy_px", "a_px", "b_px", "theta_deg"), e,
                                    (sig, sig, sig, sig, 0.05)):

@@ -175,12 +175,12 @@ BAD_MANIFESTS = [
      "clip folder 'gone' not found"),
     ('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = nan\n[clips]\ntop = ["c"]',
      "drop.nominal_roll_rps: must be finite"),
-    ('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = 1.3\n[atmosphere]\n'
-     'density_slug_ft3 = -1.0\n[clips]\ntop = ["c"]', "atmosphere.density_slug_ft3"),
+    (('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = 1.3\n[atmosphere]\n'
+     'density_slug_ft3 = -1.0\n[clips]\ntop = ["c"]'), "atmosphere.density_slug_ft3"),
     ('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = 1.3\n[clips]\ntop = []',
      "names no clips"),
-    ('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = 1.3\nnet_height_ft = 500.0\n'
-     '[clips]\ntop = ["c"]', "below release_height_ft"),
+    (('[drop]\nid = "a"\nmodel = "model3"\nnominal_roll_rps = 1.3\nnet_height_ft = 500.0\n'
+     '[clips]\ntop = ["c"]'), "below release_height_ft"),
 ]
 
 

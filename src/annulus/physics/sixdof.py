@@ -33,8 +33,8 @@ from annulus.physics.rigid import (
 from annulus.world.registry import G_FT_S2, WORLD, Model
 
 # Layout of the packed parameter vector handed to the compiled core.
-_P = dict(m=0, g=1, rho=2, A=3, d=4, CD=5, CLa=6, Cma=7, Cdyn=8, Cmpa=9, Clp=10, cdyn2=11,
-          cma2=12, xe=13, wind=16, famp=19, ffreq=20, fphase=21, faxis=22, zstop=25)
+_P = {"m": 0, "g": 1, "rho": 2, "A": 3, "d": 4, "CD": 5, "CLa": 6, "Cma": 7, "Cdyn": 8, "Cmpa": 9, "Clp": 10, "cdyn2": 11,
+          "cma2": 12, "xe": 13, "wind": 16, "famp": 19, "ffreq": 20, "fphase": 21, "faxis": 22, "zstop": 25}
 _NP = 26
 
 

@@ -5,6 +5,8 @@ Only benchmarks and tests call this; the analysis never reads truth.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pandas as pd
 
@@ -48,7 +50,7 @@ def compare(track: pd.DataFrame, truth: pd.DataFrame, t_min: float = 2.0) -> dic
     all_t = track.merge(truth, on="frame", suffixes=("", "_true"))
     out["time_max_err_ms"] = float(1e3 * np.nanmax(np.abs(all_t.t_s - all_t.t_s_true)))
     bins = {}
-    for lo, hi in zip(RANGE_BINS_FT[:-1], RANGE_BINS_FT[1:]):
+    for lo, hi in itertools.pairwise(RANGE_BINS_FT):
         s = (d.range_ft_true >= lo) & (d.range_ft_true < hi)
         if s.any():
             bins[f"{lo}-{hi} ft"] = (int(s.sum()), _rms((d.alpha_t_deg - d.alpha_t_deg_true)[s]))
