@@ -53,3 +53,22 @@ def test_release_lamp_fraction_gives_subframe_release():
 def test_no_pulses_is_no_clock():
     k = np.arange(300)
     assert fit_clock(k, np.full(300, 10.0), np.full(300, 10.0), 100.0) is None
+
+
+@pytest.mark.parametrize("nominal", [100.0, 400.0])
+def test_damaged_frames_inside_a_pulse_and_the_release_segment(nominal):
+    # The caller leaves damaged frames out: a hole in the numbers inside a lit pulse must not
+    # make two pulses of it (the rate came out halved), nor one in the release segment end
+    # that segment before the lamp goes dark (the release lamp was lost).
+    rng = np.random.default_rng(7)
+    k, box, rel, f, tau = _clip(rng, nominal)
+    s = tau + k / f
+    lit = np.flatnonzero(_overlap(s, 0.5 / f, 0.1, 0.010) > 0)
+    first = lit[(s[lit] > -0.45) & (s[lit] < -0.3)]
+    hole = first[len(first) // 2]  # in the middle of a pulse, before release
+    keep = np.ones(len(k), bool)
+    keep[hole] = False
+    c = fit_clock(k[keep], box[keep], rel[keep], nominal)
+    assert abs(c.fps / f - 1) < 2e-4
+    assert abs(c.tau_s - tau) < 2e-3
+    assert np.isfinite(c.release_lamp_t_s) and abs(c.release_lamp_t_s) < 2.6e-3 + 0.5 / f

@@ -7,8 +7,19 @@ Each camera's per-frame axis (gnomonic tilt, `fuse.axes`) is fitted locally (qua
 offset camera excluded (`fuse.consensus.check_cameras`); each kept camera's error on the grid
 is its stated sigma plus what the cameras' mutual differences show (`error_scales`), and the
 kept cameras are combined by inverse variance with rejection (`combine`). The lateral path
-is a local quadratic over +-`PATH_HALF_S` through all kept cameras' c.g. positions; its slope
-is the lateral velocity, which with the fitted speed gives the flight path's direction.
+is a local cubic over +-`PATH_HALF_S` through all kept cameras' c.g. positions; its slope is
+the lateral velocity, which with the fitted speed gives the flight path's direction.
+
+The lateral velocity is the swerve: the lift turns with the precession, so the path's
+direction circles at the precession rate (0.53 Hz at drop 16), about 0.1 alpha_t across
+it, and alpha_t is measured against it. A local quadratic's slope (the same as a line's for a
+symmetric window) shrinks a sinusoid's by (omega h)^2 / 10: 2.5 % at +-0.15 s and drop 16's
+precession, which turns xi by about 0.14 deg, more as the speed rises, and so biases the
+fit's C_Lalpha (-0.005 per rad noise-free) and with it C_dyn (-0.002 at 1.32 rps, -0.007 at
+2.61 rps). A cubic's slope is exact to third order: over +-0.25 s the bias is under 0.0004
+in C_dyn and the slope's noise 1.2 times the quadratic's over +-0.15 s; on the rendered
+drop 16 (benchmarks/match_rendered.py) the lateral velocity's error against truth falls from
+0.019 to 0.004 ft/s RMS.
 """
 
 from __future__ import annotations
@@ -28,7 +39,8 @@ FUSED_COLUMNS = ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg", "
                  "roll_deg", "p_rps", "n_cameras"]
 GRID_DT_S = 0.01
 AXIS_HALF_S = 0.03      # local fit of each camera's axis: +-3 frames at 100 fps
-PATH_HALF_S = 0.15      # local fit of the c.g.'s lateral path (the velocity's direction)
+PATH_HALF_S = 0.25      # local fit of the c.g.'s lateral path (the velocity's direction)
+PATH_DEG = 3            # ... a cubic: the swerve's slope without the quadratic's loss
 ROLL_HALF_S = 0.03
 P_HALF_S = 0.25
 
@@ -110,7 +122,7 @@ def overhead_stage(top: dict[str, ClipTrack], model: Model, notes: list):
     tp = np.concatenate([q[0] for q in parts])
     xyp = np.concatenate([q[1] for q in parts])
     sp = np.concatenate([q[2] for q in parts])
-    L, SL, VL, SVL = local_fit(tp, xyp, sp, grid, PATH_HALF_S, deg=2, min_pts=8)
+    L, SL, VL, SVL = local_fit(tp, xyp, sp, grid, PATH_HALF_S, deg=PATH_DEG, min_pts=8)
     return {"samples": samples, "grid": grid, "tilts": tilts, "sigs": sigs, "eff_sigs": eff,
             "scales": scales, "kept": kept, "bias": bias, "tilt": A_f, "sigma_tilt": S_f, "n_used": n_used,
             "lateral": L, "sigma_lateral": SL[:, 0], "v_lateral": VL,

@@ -6,6 +6,13 @@ Model (WORLD.md): frame k's time stamp is s_k = tau + k / f, the middle of its e
 [0.1 j, 0.1 j + 0.010] s, phase-locked to release. The timing box's brightness is taken as
 D + G min(1, overlap / o_sat): proportional to the light the frame collected, up to a
 saturation level o_sat that is fitted too, so a box drawn simply lit-or-dark also reads.
+
+The frames come without the damaged ones (up to 2 a clip, WORLD.md), so their numbers have
+holes of up to `DAMAGED_GAP` frames that are not the gaps between scanned segments (those
+are 0.4 s or more, WORLD.md's segments: release +-0.5 s, data from 1 s). A hole inside a
+lit pulse must not split it in two (two pulses a frame or two apart halve the fitted
+rate), and one inside the release segment must not end that segment before the lamp goes
+dark (the release lamp would be lost).
 """
 
 from __future__ import annotations
@@ -14,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+
+DAMAGED_GAP = 3  # frame-number steps up to this are damaged frames left out, not a scan gap
 
 
 @dataclass(frozen=True)
@@ -46,11 +55,12 @@ def _normalise(x: np.ndarray) -> np.ndarray:
 
 
 def _pulse_groups(k: np.ndarray, n: np.ndarray, thr: float = 0.08) -> list[tuple[float, int]]:
-    """(brightness-weighted frame, first frame) of each run of lit frames."""
+    """(brightness-weighted frame, first frame) of each run of lit frames (a run goes on
+    across damaged frames left out: a step of up to DAMAGED_GAP frame numbers)."""
     lit = n > thr
     out, run = [], []
     for kk, nn, ll in zip(k, n, lit):
-        if ll and (not run or kk == run[-1][0] + 1):
+        if ll and (not run or kk - run[-1][0] <= DAMAGED_GAP):
             run.append((kk, nn))
             continue
         if run:
@@ -70,10 +80,11 @@ def release_from_lamp(k: np.ndarray, level: np.ndarray) -> float:
     light in the frame spanning release is the fraction of that exposure before t = 0.
 
     Only the first scanned segment is read (the release segment: the lamp lit at its start,
-    dark at its end), so a bright model passing the lamp's pixel later cannot fool it."""
+    dark at its end), so a bright model passing the lamp's pixel later cannot fool it; it
+    ends at the first step in frame numbers longer than DAMAGED_GAP."""
     k = np.asarray(k, float)
     level = np.asarray(level, float)
-    cut = np.flatnonzero(np.diff(k) > 1)
+    cut = np.flatnonzero(np.diff(k) > DAMAGED_GAP)
     end = cut[0] + 1 if len(cut) else len(k)
     k, level = k[:end], level[:end]
     if len(k) < 6:
