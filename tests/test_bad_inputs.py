@@ -29,7 +29,6 @@ import copy
 import errno
 import math
 import os
-import re
 import shutil
 import signal
 import stat
@@ -493,19 +492,16 @@ def test_corpus_size():
 
 
 def test_missing_clips_in_a_manifest(tmp_path, capsys):
-    """Every clip the manifest names is missing: exit 2, the error names the manifest and the
-    missing folder. (annulus-drop prints its progress line before it looks at the clips; see
-    the issue-9 report for the fix in cli/drop.py: with it stderr is the error line alone.)"""
+    """Every clip the manifest names is missing: exit 2, one line naming the manifest and
+    the missing folder, before any work starts."""
     _clip(tmp_path, _sidecar())
     shutil.rmtree(tmp_path / "drop" / "clips")
     m = tmp_path / "drop" / "manifest.toml"
     rc = drop_main([str(m), "--out", str(tmp_path / "res")])
     err = capsys.readouterr().err
-    assert rc == 2 and "Traceback" not in err
-    *before, last = err.splitlines()
-    _one_line_error(last + "\n", "annulus-drop", str(m), "clips/mitchel10",
-                    "clip folder missing")
-    assert all(re.fullmatch(r"annulus-drop: \S+: tracking and fusing", b) for b in before)
+    assert rc == 2
+    _one_line_error(err, "annulus-drop", str(m), "clips/mitchel10",
+                    "none of the manifest's clip folders exists")
     assert not (tmp_path / "res").exists()
 
 

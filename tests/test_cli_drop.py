@@ -157,3 +157,23 @@ def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
 def test_missing_manifest_is_exit_2(tmp_path, capsys):
     assert main([str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
     assert "manifest not found" in capsys.readouterr().err
+
+
+def test_dask_cluster_run_is_the_local_run(first_run, short_drop, tmp_path, capsys):
+    """--scheduler on a two-process LocalCluster: the same files byte for byte as the local
+    run (same --workers), and the stages computed on the workers cached by the client."""
+    distributed = pytest.importorskip("distributed")
+    res = tmp_path / "res"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        assert main([str(short_drop / "manifest.toml"), "--out", str(res),
+                     "--scheduler", cluster.scheduler_address]) == 0
+    for f in ("fused.csv", "fit.json", "tracks/mitchel10.csv", "tracks/milliken6.csv"):
+        assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+    assert len(list((res / ".cache" / "track").glob("*.json"))) == 2
+    assert len(list((res / ".cache" / "fit").glob("*.json"))) == 1
+    capsys.readouterr()
+    assert main([str(short_drop / "manifest.toml"), "--out", str(res),
+                 "--scheduler", "tcp://127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("annulus-drop: error: --scheduler: cannot connect"), err

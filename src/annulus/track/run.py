@@ -51,6 +51,19 @@ class _Job:
     ref: object | None = None  # the gate-weave reference (track.weave)
 
 
+@dataclass(frozen=True)
+class ClipPlan:
+    """A clip read up to its first readable frame, the rest split into `_Job`s: `rows` and
+    `jpegs` of the frames read so far (all of them when `jobs` is empty) and the frame
+    ranges left, each measured by `_run_job` anywhere (a local process or a Dask worker;
+    `annulus.cluster`). `join_clip` puts the results together in the order of `jobs`."""
+    path: str
+    n_frames: int
+    rows: tuple
+    jpegs: tuple
+    jobs: tuple[_Job, ...]
+
+
 def _measure(frame: Frame, job: _Job, prior):
     """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
     from annulus.track.measure import measure_side, measure_top  # the image readers
@@ -111,9 +124,11 @@ def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: Ca
     return marks.find_lamp(lit, guess, picture=cols)
 
 
-def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
-              progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
-    """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
+def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
+              progress: bool = False) -> ClipPlan:
+    """The clip read up to its first readable frame (the release lamp's pixel, the gate-weave
+    reference), the rest as 4 x `workers` frame ranges; a video, a short clip or one worker
+    is read whole here (no jobs left)."""
     src = FrameSource(path, _scan_shape(spec))
     numbers = list(src.numbers)
     cam = Camera.from_spec(spec)
@@ -162,22 +177,40 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
             if progress and i % 200 == 0:
                 print(f"\r{Path(path).name}: frame {fr.number} ({len(rows)}/{len(numbers)})",
                       end="", file=sys.stderr)
+        jobs = ()
     else:
         chunks = np.array_split(np.asarray(rest), workers * 4)
-        jobs = [_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg, ref)
-                for c in chunks if len(c)]
+        jobs = tuple(_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg, ref)
+                     for c in chunks if len(c))
+    return ClipPlan(str(path), len(numbers), tuple(rows), tuple(jpegs), jobs)
+
+
+def join_clip(plan: ClipPlan, results) -> tuple[pd.DataFrame, list[bytes]]:
+    """The raw table and JPEGs from a plan and its jobs' results (in the order of jobs)."""
+    rows, jpegs = list(plan.rows), list(plan.jpegs)
+    for res in results:
+        for row, jp in res:
+            rows.append(row)
+            jpegs.append(jp)
+    return pd.DataFrame(rows), jpegs
+
+
+def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
+              progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
+    """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
+    plan = plan_clip(path, spec, workers, jpeg, progress)
+    results = []
+    if plan.jobs:
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers) as pool:
-            for i, res in enumerate(pool.imap(_run_job, jobs)):
-                for row, jp in res:
-                    rows.append(row)
-                    jpegs.append(jp)
+            for i, res in enumerate(pool.imap(_run_job, plan.jobs)):
+                results.append(res)
                 if progress:
-                    print(f"\r{Path(path).name}: {i + 1}/{len(jobs)} chunks", end="",
+                    print(f"\r{Path(path).name}: {i + 1}/{len(plan.jobs)} chunks", end="",
                           file=sys.stderr)
     if progress:
         print(file=sys.stderr)
-    return pd.DataFrame(rows), jpegs
+    return join_clip(plan, results)
 
 
 def _segments(frames: np.ndarray) -> np.ndarray:
@@ -261,6 +294,18 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,
                jpeg: bool = False, progress: bool = True) -> tuple[ClipTrack, list[bytes]]:
     raw, jpegs = read_clip(path, spec, workers, jpeg, progress)
+    return finish_track(raw, jpegs, spec, model, path)
+
+
+def track_plan(plan: ClipPlan, spec: CameraSpec, model: Model, *results) -> ClipTrack:
+    """track_clip's ClipTrack from a plan and its jobs' results (`annulus.cluster`)."""
+    raw, jpegs = join_clip(plan, results)
+    return finish_track(raw, jpegs, spec, model, plan.path)[0]
+
+
+def finish_track(raw: pd.DataFrame, jpegs: list[bytes], spec: CameraSpec, model: Model,
+                 path: str | Path) -> tuple[ClipTrack, list[bytes]]:
+    """The ClipTrack (and JPEGs in frame order) from a clip's raw measurements."""
     if raw.empty:
         raise InputError("no frames", path)
     if (raw.status2d == "damaged").all():

@@ -1,0 +1,150 @@
+"""Speed against the decode limit, all measured in one run on one rendered drop.
+
+    python benchmarks/scale.py [--drop DIR] [--cameras mitchel10,milliken6] [--window 3:5]
+
+Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulus-scale first
+(if missing). Prints, with the targets beside:
+
+- tracking frames/s against decode-only frames/s on the same clip (one process each);
+- tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
+  (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them);
+- one simulated 6-DOF drop (release to net) and one single-drop fit (`annulus.match.fit_drop`
+  on `annulus.match.synthetic_track`), after a warm-up call each;
+- annulus-drop on the whole drop without the cache (local processes, --workers 2) against
+  the time to decode all its frames in one process.
+
+BLAS threads are limited to one before numpy loads. Timings are of one run each: on a
+machine shared with other work, say so beside the numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import contextlib
+import io
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _render(out: Path, cameras: list[str], window: tuple[float, float]) -> Path:
+    from annulus.synth.description import load_description
+    from annulus.synth.drop import plan_drop, render_drop
+
+    if not (out / "manifest.toml").exists():
+        print(f"rendering drop 16, {','.join(cameras)}, {window[0]}-{window[1]} s to {out}")
+        desc = load_description(ROOT / "pipelines" / "drop16.toml")
+        render_drop(plan_drop(desc, cameras, window), out, workers=2, progress=False)
+    return out
+
+
+def _decode_s(folder: Path) -> tuple[int, float]:
+    from annulus.footage.frames import FrameSource
+    from annulus.footage.sidecar import read_sidecar
+
+    spec = read_sidecar(folder)
+    src = FrameSource(folder, (spec.intrinsics.height_px, spec.intrinsics.width_px))
+    t0 = time.perf_counter()
+    n = sum(1 for _ in src)
+    return n, time.perf_counter() - t0
+
+
+def _track_on_cluster(clips: dict, model, n_workers: int) -> float:
+    """Seconds to track every clip on a fresh LocalCluster of n_workers (started, and its
+    workers' imports warmed, before the clock starts)."""
+    from distributed import Client, LocalCluster
+
+    from annulus.cluster import submit_plan, submit_rest
+
+    with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        client.run(lambda: __import__("annulus.track.measure"))
+        t0 = time.perf_counter()
+        plans = {f: submit_plan(client, f, spec, 2) for f, spec in clips.items()}
+        futs = submit_rest(client, plans, clips, model)
+        client.gather(list(futs.values()))
+        return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--drop", help="a drop folder with manifest.toml (default: render one)")
+    ap.add_argument("--cameras", default="mitchel10,milliken6")
+    ap.add_argument("--window", default="3:5")
+    a = ap.parse_args()
+    t0, t1 = (float(x) for x in a.window.split(":"))
+    drop = Path(a.drop) if a.drop else _render(Path("/tmp/annulus-scale"),
+                                               a.cameras.split(","), (t0, t1))
+    from annulus.cli.drop import main as drop_main
+    from annulus.footage.manifest import read_manifest
+    from annulus.footage.sidecar import read_sidecar
+    from annulus.match.fit import fit_drop
+    from annulus.match.synthetic import synthetic_track
+    from annulus.physics.sixdof import SimParams, simulate
+    from annulus.track.run import analyse_clip, read_clip
+    from annulus.world.registry import model as model_of
+
+    m = read_manifest(drop / "manifest.toml", check_clips=False)
+    clips = {f: read_sidecar(f) for f in m.clip_dirs().values() if f.is_dir()}
+    rows = []
+
+    # 1. tracking against decode, the same clip (a top camera if any), one process each
+    clip = next((f for f, s in clips.items() if s.kind != "side"), next(iter(clips)))
+    n, dec = _decode_s(clip)
+    t = time.perf_counter()
+    raw, _ = read_clip(clip, clips[clip], workers=1, progress=False)
+    analyse_clip(raw, clips[clip], m.model)
+    trk = time.perf_counter() - t
+    rows.append((f"tracking / decode frames/s ({clip.name}, {n} frames, 1 process)",
+                 f"{n / trk:.1f} / {n / dec:.1f} = {dec / trk:.2f}x", ">= 0.8x"))
+
+    # 2. a whole drop's clips on 2 workers against 1
+    t_one = _track_on_cluster(clips, m.model, 1)
+    t_two = _track_on_cluster(clips, m.model, 2)
+    rows.append((f"tracking {len(clips)} clips, 2 workers vs 1 (LocalCluster)",
+                 f"{t_one:.1f} s / {t_two:.1f} s = {t_one / t_two:.2f}x", ">= 1.8x"))
+
+    # 3. one simulated drop; 4. one single-drop fit
+    sp = SimParams(model_of("model3"), 1.32, -0.10)
+    simulate(sp)
+    t = time.perf_counter()
+    simulate(sp)
+    rows.append(("one 6-DOF drop, release to net", f"{(time.perf_counter() - t) * 1e3:.1f} ms",
+                 "<= 50 ms"))
+    fsp = SimParams(model_of("model3"), 1.32, -0.10, alpha0_deg=4.0, phase0_deg=30.0,
+                    cone_deg=0.5, cone_az_deg=100.0)
+    track = synthetic_track(fsp, seed=1, noise_deg=0.07)
+    fit_drop(track, "model3")
+    t = time.perf_counter()
+    fit_drop(track, "model3")
+    rows.append((f"one single-drop fit ({len(track)} samples)",
+                 f"{time.perf_counter() - t:.2f} s", "<= 5 s"))
+
+    # 5. the whole drop end to end against decoding all its frames
+    decoded = [_decode_s(f) for f in clips]
+    n_all, dec_all = sum(x[0] for x in decoded), sum(x[1] for x in decoded)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = drop_main([str(drop / "manifest.toml"), "--out", tmp, "--no-cache",
+                              "--workers", "2"])
+        e2e = time.perf_counter() - t
+    assert code == 0, code
+    rows.append((f"annulus-drop end to end / decode all {n_all} frames",
+                 f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.5x"))
+
+    print(f"\ndrop {drop} ({len(clips)} clips, {os.cpu_count()} cores); one run each")
+    w = max(len(r[0]) for r in rows)
+    for what, value, target in rows:
+        print(f"{what:<{w}}  {value:<32} target {target}")
+
+
+if __name__ == "__main__":
+    main()
