@@ -84,15 +84,13 @@ def roll_fit(inp: DiagnosisInput, distance_ft) -> ChannelFit | None:
     if len(t) < 20:
         return None
     s = distance_ft(t)
-    one = np.ones_like(t)
-    w = one
 
     def fit(m):
-        A = np.column_stack([one[m], s[m]])
-        a, b = _lstsq(A, np.log(p[m]), w[m])
+        A = np.column_stack([np.ones(int(m.sum())), s[m]])
+        a, b = _lstsq(A, np.log(p[m]), np.ones(int(m.sum())))
         return a, b
 
-    a, b = fit(ok[ok])
+    a, b = fit(np.ones(len(t), bool))
     p1 = np.exp(a + b * s)
     r0, r1 = p - p.mean(), p - p1
     early, late = _split(t)
