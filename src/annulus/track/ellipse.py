@@ -331,14 +331,19 @@ def _model(x, s):
 
 
 @nb.njit(cache=True)
-def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed):
-    """Fit val = L + C F(x; s) + beta x (1 - F), x = q (d - e), in every sector.
+def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed, bg):
+    """Fit val = L (r - r_in F) + (L + C) F(x; s) + beta x (1 - F), x = q (d - e), in every
+    sector.
 
-    F is the pixel-box-and-Gaussian blurred step (`_model`); beta is a background slope on
-    the dark side (floor texture), held near zero by the ridge `slope_ridge` (relative to
-    the sample count; 1e9 disables it). s_fixed > 0 holds the blur width at that value
-    (a narrow band cannot tell it from the plateaus). Damped Gauss-Newton, Huber then Tukey
-    weights.
+    F is the pixel-box-and-Gaussian blurred step (`_model`); r is the known background's
+    pattern, `bg` over its sector's mean (the floor and the net's mesh lines from a frame
+    without the model, blurred by the lens as the frame is), and r_in its mean on the
+    bright side, the part the annulus hides: the frame is the background with the hidden
+    part's blur taken out and the annulus's blur put in, so a line beside the edge keeps
+    its whole blurred profile (all ones when unknown: a plain step); beta is a background slope on the dark side (floor texture), held near zero
+    by the ridge `slope_ridge` (relative to the sample count; 1e9 disables it). s_fixed > 0
+    holds the blur width at that value (a narrow band cannot tell it from the plateaus).
+    Damped Gauss-Newton, Huber then Tukey weights.
 
     Returns per-sector arrays e, s, L, C, sigma_e, a validity flag and the fraction of the
     sector's samples the robust weights threw out.
@@ -353,16 +358,30 @@ def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed):
     ok = np.zeros(K, np.bool_)
     rej = np.zeros(K)
     hw = min(wb, wd)
+    r_bg = np.ones(d.size)
+    r_in = np.ones(K)
     for k in range(K):
         n0, n = start[k], cnt[k]
         if n < 8:
             continue
+        sb = 0.0
+        for i in range(n0, n0 + n):
+            sb += bg[i]
+        if sb > 0.0:
+            si = 0.0
+            ni = 0
+            for i in range(n0, n0 + n):
+                r_bg[i] = bg[i] * n / sb
+                if q * d[i] > 0.0:
+                    si += r_bg[i]
+                    ni += 1
+            r_in[k] = si / ni if ni > 0 else 1.0
         sl = sh = 0.0
         nl = nh = 0
         for i in range(n0, n0 + n):
             qd = q * d[i]
             if qd < -0.55 * wd:
-                sl += val[i]
+                sl += val[i] / max(r_bg[i], 0.05)
                 nl += 1
             elif qd > 0.55 * wb:
                 sh += val[i]
@@ -409,11 +428,14 @@ def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed):
             g0 = g1 = g2 = g3 = g4 = 0.0
             r2 = 0.0
             wsum = 0.0
-            Lk, Ck, ek, sk, bk = L[k], C[k], e[k], s[k], beta[k]
+            Lk, Ck, ek, sk, bk, rik = L[k], C[k], e[k], s[k], beta[k], r_in[k]
             for i in range(start[k], start[k] + cnt[k]):
                 x = q * (d[i] - ek)
                 F, dF, dFs = _model(x, sk)
-                r = val[i] - (Lk + Ck * F + bk * x * (1.0 - F))
+                rb = r_bg[i]
+                j0 = rb + (1.0 - rik) * F   # d/dL
+                cf = Ck + Lk * (1.0 - rik)  # the step's height
+                r = val[i] - (Lk * j0 + Ck * F + bk * x * (1.0 - F))
                 res[i] = r
                 w = 1.0
                 if it >= 4:  # Tukey's biweight: drop mesh-line, dust and scratch pixels
@@ -426,15 +448,15 @@ def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed):
                 if w == 0.0:
                     continue
                 j1 = F
-                j2 = -q * (Ck * dF + bk * (1.0 - F - x * dF))
-                j3 = (Ck - bk * x) * dFs
+                j2 = -q * (cf * dF + bk * (1.0 - F - x * dF))
+                j3 = (cf - bk * x) * dFs
                 j4 = x * (1.0 - F)
-                wj1, wj2, wj3, wj4 = w * j1, w * j2, w * j3, w * j4
-                a00 += w
-                a01 += wj1
-                a02 += wj2
-                a03 += wj3
-                a04 += wj4
+                wj0, wj1, wj2, wj3, wj4 = w * j0, w * j1, w * j2, w * j3, w * j4
+                a00 += wj0 * j0
+                a01 += wj0 * j1
+                a02 += wj0 * j2
+                a03 += wj0 * j3
+                a04 += wj0 * j4
                 a11 += wj1 * j1
                 a12 += wj1 * j2
                 a13 += wj1 * j3
@@ -445,7 +467,7 @@ def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed):
                 a33 += wj3 * j3
                 a34 += wj3 * j4
                 a44 += wj4 * j4
-                g0 += w * r
+                g0 += wj0 * r
                 g1 += wj1 * r
                 g2 += wj2 * r
                 g3 += wj3 * r
@@ -618,12 +640,22 @@ def fit_points(x: np.ndarray, y: np.ndarray, sigma: np.ndarray, guess: Ellipse,
 # --------------------------------------------------------------------------------------------
 # the edge fit
 
+def _background_at(background, xs: np.ndarray, ys: np.ndarray, dn_scale: float) -> np.ndarray:
+    """The background's level at the samples (8-bit scale); all ones when there is none."""
+    if background is None:
+        return np.ones(xs.size)
+    arr, x0, y0 = background
+    h, w = arr.shape
+    v = arr[np.clip(ys - y0, 0, h - 1), np.clip(xs - x0, 0, w - 1)]
+    return np.maximum(v.astype(np.float64) / dn_scale, 0.5)
+
+
 def fit_edge(image: np.ndarray, guess: Ellipse, side: str, *, half_width: float,
              dark_width: float | None = None, exclude=(), window=None,
              dn_scale: float = 1.0, passes: int = 2, max_sectors: int = 90,
              min_arc: float = 0.25, free=(True,) * 5,
              shape_from: Ellipse | None = None, slope: bool = False,
-             blur_px: float | None = None) -> EllipseFit:
+             blur_px: float | None = None, background=None) -> EllipseFit:
     """Subpixel fit of one edge of the annulus.
 
     Parameters
@@ -639,6 +671,9 @@ def fit_edge(image: np.ndarray, guess: Ellipse, side: str, *, half_width: float,
         the dark side is 4.5 px or wider.
     blur_px : hold the step's Gaussian width at this value (e.g. the other edge's) instead
         of fitting it per sector.
+    background : (array, x0, y0), the dark side's background without the model (the floor
+        and the net's mesh lines), aligned with `image` from pixel (x0, y0) on; its pattern
+        then shapes each sector's dark level, so a mesh line along the edge does not pull it.
     exclude : iterable of (direction_rad, half_width_rad): sectors about these image
         directions (atan2(dy, dx) from the centre) are never used.
     window : (x0, x1, y0, y1) pixel region that is picture; pixels outside are not used.
@@ -685,16 +720,17 @@ def fit_edge(image: np.ndarray, guess: Ellipse, side: str, *, half_width: float,
         # excluded image directions to this pass's parameter angles (widened by a/b)
         excl = np.array([(e.param_of_direction(phi), h * e.a / e.b) for phi, h in exclude],
                         float).reshape(-1, 2)
-        xs, _ys, d, _t, val, start, cnt, tc = _band_samples(
+        xs, ys, d, _t, val, start, cnt, tc = _band_samples(
             img, float(dn_scale), e.cx, e.cy, e.a, e.b, math.radians(e.theta_deg), dlo, dhi,
             win[0], win[1], win[2], win[3], nsec_all, stride, excl, row_step)
         if xs.size < 30:
             return EllipseFit(None, reason="edge outside picture")
+        bg = _background_at(background, xs, ys, dn_scale)
         # a background slope only where the dark side is wide enough to tell it from the edge
         ridge = 0.01 if slope and wd >= 4.5 else 1e9
         es, ss, Ls, Cs, sig, ok, rej = _sector_fits(
             d, val, start, cnt, q, wb, wd, 4 if last else 2, ridge,
-            float(blur_px) if blur_px is not None else 0.0)
+            float(blur_px) if blur_px is not None else 0.0, bg)
         if ok.sum() < 6:
             return EllipseFit(None, reason="too few edge sectors")
         # reject sectors whose contrast or width is far from the typical one

@@ -121,7 +121,7 @@ def _as_grey(image):
     if a.dtype == np.uint16:
         return a, 257.0
     if np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer):
-        f = a.astype(np.float32)
+        f = a.astype(np.float32, copy=False)   # the frame source's arrays already are
         if np.issubdtype(a.dtype, np.floating) and not np.isfinite(f).all():
             return None   # NaN or inf pixels: not a scan
         return f, 1.0
@@ -234,13 +234,14 @@ MIN_ARC_SHAPED = 0.12   # ... when shape and angle come from the other edge or t
 
 
 def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, partial,
-              shape_prior: Ellipse | None = None, close: bool = True):
+              shape_prior: Ellipse | None = None, close: bool = True, background=None):
     """Fine fits of both edges and the fiducial; returns (outer, inner, fiducial).
 
     A free fit needs enough arc; an edge with less borrows b/a and the angle from the other
     edge (or the previous frame) and fits only its centre and size. `close`: outer0 is
     within about a pixel (from locate's moments), so one band pass is enough; the inner
-    edge, guessed from the fitted outer one, always is.
+    edge, guessed from the fitted outer one, always is. `background(box)` gives the
+    background behind the base over a box of this frame (`weave.background_roi`), or None.
     """
     ring = (1 - INNER_RATIO) * outer0.a
     t_bar = coarse_param(img, outer0, dn_scale=dn_scale, window=window)
@@ -249,9 +250,13 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
     hw = float(np.clip(0.3 * ring, 2.5, 5.0))
     min_arc = MIN_ARC_PARTIAL if partial else MIN_ARC_FULL
 
+    r_bg = outer0.a + 24.0
+    bg = None if background is None else background(
+        (outer0.cx - r_bg, outer0.cx + r_bg, outer0.cy - r_bg, outer0.cy + r_bg))
+
     def outer_fit(guess, **kw):
         return fit_edge(img, guess, "outer", half_width=hw, dark_width=max(hw, 6.0),
-                        window=window, dn_scale=dn_scale, slope=True,
+                        window=window, dn_scale=dn_scale, slope=True, background=bg,
                         exclude=_exclusion(phi_bar, guess, blur, 6.5), **kw)
 
     def inner_fit(guess, **kw):
@@ -309,7 +314,7 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
 
 
 def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
-                  prior: FrameMeasurement | None = None) -> FrameMeasurement:
+                  prior: FrameMeasurement | None = None, background=None) -> FrameMeasurement:
     """Measure the base, light and fiducial in one frame; never raises.
 
     Parameters
@@ -319,6 +324,9 @@ def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
     picture_columns : [first, end) columns of the picture (the rest is film margin).
     prior : the previous frame's measurement; when it has an outer ellipse the search
         starts from it (the global search runs only if that fails).
+    background : callable giving the background behind the base over a box of this frame
+        as (array, x0, y0) or None (`annulus.track.weave.background_roi`); the outer edge's
+        fit then knows the floor's pattern and the net's mesh lines beside it.
 
     Returns
     -------
@@ -327,13 +335,13 @@ def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
         error's text in `error` (and a logged warning), so a clip's loop never stops.
     """
     try:
-        return _measure(image, picture_columns, prior)
+        return _measure(image, picture_columns, prior, background)
     except Exception as exc:  # noqa: BLE001 - a frame's failure is a status, not a crash
         log.warning("measure_frame failed: %r", exc)
         return FrameMeasurement("no_model", error=repr(exc))
 
 
-def _measure(image, picture_columns, prior) -> FrameMeasurement:
+def _measure(image, picture_columns, prior, background=None) -> FrameMeasurement:
     g = _as_grey(image)
     if g is None:
         return FrameMeasurement("damaged")
@@ -350,7 +358,7 @@ def _measure(image, picture_columns, prior) -> FrameMeasurement:
     if prior is not None and prior.outer is not None:
         partial = _cut(prior.outer, window)
         fo, fi, fid = _fit_base(img, prior.outer, prior.inner, window, dn_scale, partial,
-                                prior.outer, close=False)
+                                prior.outer, close=False, background=background)
         if not fo or not fi:
             fo = fi = None
     if fo is None:
@@ -358,7 +366,7 @@ def _measure(image, picture_columns, prior) -> FrameMeasurement:
         if not loc:
             return FrameMeasurement("no_model")
         fo, fi, fid = _fit_base(img, loc.outer, loc.inner, window, dn_scale,
-                                loc.status == "partial")
+                                loc.status == "partial", background=background)
         if not fo and not fi:   # found, but too little of it to fit
             return FrameMeasurement("partial" if loc.status == "partial" else "no_model")
     partial = (bool(fo) and _cut(fo.ellipse, window)) or (not fo and bool(fi))

@@ -57,6 +57,29 @@ def _ellipse_normal(cam, e, sig, radius_ft, ref):
     return c, n, min(s_ratio / max(math.sin(tilt), 1e-12), floor)
 
 
+def _centred(cam: Camera, sols, e, se, ei, si, r_in_ft: float):
+    """The outer circle's pose candidates with their centre moved across the line of sight
+    to the weighted mean of the outer and inner circles' centres (each ellipse's centre
+    sigma; the range stays the outer circle's, the better measured), and the combined
+    centre's 1-sigma in px. A line along one edge (a mesh line of the net) pulls that
+    edge's centre alone; the light's offset is taken from the better-known centre."""
+    s_o = math.hypot(se[0], se[1]) if np.all(np.isfinite(se[:2])) else 0.05
+    if not (np.all(np.isfinite(ei)) and ei[3] > 0 and np.all(np.isfinite(si[:2]))):
+        return sols, s_o
+    s_i = math.hypot(si[0], si[1])
+    inner = _pose(cam, ei, r_in_ft)
+    if not inner or not s_i > 0 or not s_o > 0:
+        return sols, s_o
+    w = s_o**2 / (s_o**2 + s_i**2)   # the inner centre's weight
+    out = []
+    for c, n in sols:
+        ci = min(inner, key=lambda x: _angle(x[1], n))[0]
+        los = (c - cam.C) / np.linalg.norm(c - cam.C)
+        d = ci - c
+        out.append((c + w * (d - (d @ los) * los), n))
+    return out, s_o * s_i / math.hypot(s_o, s_i)
+
+
 def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFrame:
     """Per-frame base centre, range and the two axis estimates in B.
 
@@ -81,6 +104,10 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         sols = _pose(cam, e, R_out)
         if not sols:
             continue
+        se = np.array([r.get(s, np.nan) for s in sig_cols], float)
+        ei = np.array([r[c] for c in INNER], float) if have_inner else np.full(5, np.nan)
+        si = np.array([r.get(s, np.nan) for s in sig_in], float)
+        sols, s_c = _centred(cam, sols, e, se, ei, si, R_in)
         # Pick the candidate the light agrees with (the light's axis is unambiguous).
         light = np.array([r.get("light_x_px", np.nan), r.get("light_y_px", np.nan)], float)
         nl = None
@@ -92,23 +119,19 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         if nl is None:
             c, n0 = sols[0]  # ambiguous without the light; the ellipse estimate stays unused
         ref = nl if nl is not None else n0
-        se = np.array([r.get(s, np.nan) for s in sig_cols], float)
         _, ne, sne = _ellipse_normal(cam, e, se, R_out, ref)
-        if have_inner:
-            ei = np.array([r[c] for c in INNER], float)
-            if np.all(np.isfinite(ei)) and ei[3] > 0:
-                si = np.array([r.get(s, np.nan) for s in sig_in], float)
-                _, ni, sni = _ellipse_normal(cam, ei, si, R_in, ref)
-                if ni is not None and ne is not None and np.isfinite(sni) and sni > 0:
-                    w1, w2 = 1 / sne**2, 1 / sni**2
-                    ne = (w1 * ne + w2 * ni) / np.linalg.norm(w1 * ne + w2 * ni)
-                    sne = 1 / math.sqrt(w1 + w2)
+        if np.all(np.isfinite(ei)) and ei[3] > 0:
+            _, ni, sni = _ellipse_normal(cam, ei, si, R_in, ref)
+            if ni is not None and ne is not None and np.isfinite(sni) and sni > 0:
+                w1, w2 = 1 / sne**2, 1 / sni**2
+                ne = (w1 * ne + w2 * ni) / np.linalg.norm(w1 * ne + w2 * ni)
+                sne = 1 / math.sqrt(w1 + w2)
         rng = float(np.linalg.norm(c - cam.C))
         out["base_x_ft"][i], out["base_y_ft"][i], out["base_z_ft"][i] = c
         out["range_ft"][i] = rng
         if nl is not None:
             out["nl_x"][i], out["nl_y"][i], out["nl_z"][i] = nl
-            sl = math.hypot(r.get("sig_light_px", 0.05), math.hypot(se[0], se[1]))
+            sl = math.hypot(r.get("sig_light_px", 0.05), s_c)
             out["sig_nl_rad"][i] = sl * rng / (cam.f_px * L)
         if ne is not None:
             out["ne_x"][i], out["ne_y"][i], out["ne_z"][i] = ne

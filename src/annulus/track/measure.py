@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from annulus.track.frame import FrameMeasurement, measure_frame
-from annulus.track.weave import register, unweave
+from annulus.track.weave import background_roi, register, unweave
 
 _E = ("cx_px", "cy_px", "a_px", "b_px", "theta_deg")
 
@@ -36,24 +38,45 @@ def _unweave_top(cols: dict, shift, pp) -> dict:
     return cols
 
 
+def _avoid(lamp_xy, m: FrameMeasurement | None, grow: float = 0.0) -> list:
+    """Boxes the weave registration keeps clear of: the release lamp and the model."""
+    avoid = []
+    if lamp_xy is not None:
+        avoid.append((lamp_xy[0] - 15, lamp_xy[0] + 15, lamp_xy[1] - 15, lamp_xy[1] + 15))
+    if m is not None and math.isfinite(m.cx_px):
+        r = 1.1 * m.a_px + 12 + grow
+        avoid.append((m.cx_px - r, m.cx_px + r, m.cy_px - r, m.cy_px + r))
+    return avoid
+
+
 def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0, 376.0),
                 lamp_xy=None):
     """(columns, status, prior for the next frame) for one top-camera frame, positions
-    carried back through the picture's gate weave when a reference is given."""
-    m = measure_frame(image, picture_columns, prior)
+    carried back through the picture's gate weave when a reference is given.
+
+    With a background in the reference (`weave.with_background`) the weave is registered
+    first, clear of where the previous frame had the model, and the outer edge is fitted
+    against the background carried through it; a frame without a prior is measured once
+    to find the model, then again from that."""
+    shift, m = None, None
+    if ref is not None and ref.get("background") is not None:
+        if prior is None:
+            m = measure_frame(image, picture_columns, None)
+        near = prior if prior is not None else (m if m.outer is not None else None)
+        if near is not None:
+            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
+            if shift is not None:
+                bg = (lambda box: background_roi(ref, shift, box))
+                m = measure_frame(image, picture_columns, near, bg)
+    if m is None:
+        m = measure_frame(image, picture_columns, prior)
     cols = measurement_columns(m)
     cols.update(weave_dx_px=math.nan, weave_dy_px=math.nan, weave_deg=math.nan)
-    if ref is not None:
-        avoid = []
-        if lamp_xy is not None:
-            avoid.append((lamp_xy[0] - 15, lamp_xy[0] + 15, lamp_xy[1] - 15, lamp_xy[1] + 15))
-        if math.isfinite(m.cx_px):
-            r = 1.1 * m.a_px + 12
-            avoid.append((m.cx_px - r, m.cx_px + r, m.cy_px - r, m.cy_px + r))
-        shift = register(image, ref, avoid)
-        if shift is not None:
-            cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
-            cols = _unweave_top(cols, shift, principal_point)
+    if ref is not None and shift is None:
+        shift = register(image, ref, _avoid(lamp_xy, m))
+    if shift is not None:
+        cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
+        cols = _unweave_top(cols, shift, principal_point)
     return cols, m.status, (m if m.outer is not None else None)
 
 
@@ -79,3 +102,13 @@ def measure_side(image, picture_columns, ref, principal_point):
             cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
             cols["cu_px"], cols["cv_px"] = unweave(s.cu_px, s.cv_px, shift, principal_point)
     return cols, status
+
+
+def warm_up() -> None:
+    """Measure a small drawn base twice (found, then from its prior) so that a new worker
+    process loads the readers' compiled kernels before its first real frame."""
+    from annulus.track.artificial import SHAPE, draw_base, tilted_base
+
+    img = draw_base(tilted_base(500.0, 380.0, 120.0, 12.0, 30.0), supersample=2)
+    img = (img + np.random.default_rng(0).normal(0.0, 3.0, SHAPE)).astype(np.float32)
+    measure_top(img, (24, 1024), measure_top(img, (24, 1024), None)[2])

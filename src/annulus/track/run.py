@@ -8,10 +8,12 @@ the silhouette (`measure.measure_side`) and give the c.g.'s position (`annulus.t
 
 from __future__ import annotations
 
+import atexit
 import math
 import multiprocessing as mp
 import sys
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -168,6 +170,11 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
     row0, prior, jpeg0 = _measure(first, job0, None)
     rows.append(row0)
     jpegs.append(jpeg0)
+    if ref is not None and spec.kind != "side" and row0["status2d"] == "no_model":
+        # the model not yet in the picture: this frame is the background behind the base
+        from annulus.track.weave import with_background
+        ref = with_background(ref, first.image, lamp_xy)
+        job0 = replace(job0, ref=ref)
     rest = numbers[len(head) + 1:]
     if src.video or workers <= 1 or len(rest) < 4 * workers:
         for i, fr in enumerate(it):
@@ -195,19 +202,56 @@ def join_clip(plan: ClipPlan, results) -> tuple[pd.DataFrame, list[bytes]]:
     return pd.DataFrame(rows), jpegs
 
 
+def _warm() -> None:
+    """A worker's start: import the readers and load their compiled kernels, once."""
+    from annulus.track.measure import warm_up
+    warm_up()
+
+
+_POOL: dict[int, ProcessPoolExecutor] = {}
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """This process's pool of `workers` reader processes, started once and kept for every
+    later clip (a spawned worker takes seconds to import and load the kernels)."""
+    pool = _POOL.get(workers)
+    if pool is None:
+        for old in _POOL.values():
+            old.shutdown(cancel_futures=True)
+        _POOL.clear()
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
+                                   initializer=_warm)
+        _POOL[workers] = pool
+    return pool
+
+
+@atexit.register
+def _close_pool() -> None:
+    for pool in _POOL.values():
+        pool.shutdown(cancel_futures=True)
+    _POOL.clear()
+
+
 def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
               progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
     """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
     plan = plan_clip(path, spec, workers, jpeg, progress)
     results = []
     if plan.jobs:
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers) as pool:
-            for i, res in enumerate(pool.imap(_run_job, plan.jobs)):
-                results.append(res)
+        pool = worker_pool(workers)
+        futures = [pool.submit(_run_job, job) for job in plan.jobs]
+        try:
+            for i, fut in enumerate(futures):
+                results.append(fut.result())
                 if progress:
                     print(f"\r{Path(path).name}: {i + 1}/{len(plan.jobs)} chunks", end="",
                           file=sys.stderr)
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            _POOL.pop(workers, None)   # a broken or interrupted pool is not reused
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
     if progress:
         print(file=sys.stderr)
     return join_clip(plan, results)

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 PATCH = 96
+MIN_STD = 2.0   # DN: a patch flatter than this has nothing to lock on to
 
 
 def reference(image: np.ndarray, picture_columns: tuple[int, int],
@@ -31,6 +32,8 @@ def reference(image: np.ndarray, picture_columns: tuple[int, int],
     pats = {(int(x), int(y)): np.ascontiguousarray(image[y:y + PATCH, x:x + PATCH],
                                                    dtype=np.float32)
             for y in ys for x in xs}
+    # patches with nothing to lock on to are left out once, here
+    pats = {k: p for k, p in pats.items() if p.std() >= MIN_STD}
     return {"patches": pats, "window": cv2.createHanningWindow((PATCH, PATCH), cv2.CV_32F),
             "pp": (float(principal_point[0]), float(principal_point[1]))}
 
@@ -54,7 +57,7 @@ def register(image: np.ndarray, ref: dict, avoid) -> tuple[float, float, float] 
         if not _clear(x0, y0, avoid or []):
             continue
         cur = np.ascontiguousarray(image[y0:y0 + PATCH, x0:x0 + PATCH], dtype=np.float32)
-        if rp.std() < 2.0 or cur.std() < 2.0:  # nothing to lock on to
+        if cur.std() < MIN_STD:
             continue
         (dx, dy), resp = cv2.phaseCorrelate(rp, cur, ref["window"])
         if resp < 0.2 or abs(dx) > 6 or abs(dy) > 6:
@@ -84,3 +87,41 @@ def unweave(u: float, v: float, shift: tuple[float, float, float],
     c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
     x, y = u - cx - dx, v - cy - dy
     return cx + c * x + s * y, cy - s * x + c * y
+
+
+def with_background(ref: dict, image: np.ndarray, lamp_xy=None) -> dict:
+    """The reference with `image` (a frame without the model) kept as the background the
+    top cameras see behind the base: floor texture and the net's mesh lines. The release
+    lamp's spot (lit there, dark later) is filled from its surroundings."""
+    bg = np.array(image, np.float32)
+    if lamp_xy is not None and np.isfinite(lamp_xy).all():
+        x, y = int(round(lamp_xy[0])), int(round(lamp_xy[1]))
+        h, w = bg.shape
+        u0, u1, v0, v1 = max(x - 8, 0), min(x + 9, w), max(y - 8, 0), min(y + 9, h)
+        ring = bg[max(y - 14, 0):y + 15, max(x - 14, 0):x + 15]
+        if u1 > u0 and v1 > v0 and ring.size:
+            bg[v0:v1, u0:u1] = np.median(ring)
+    return {**ref, "background": bg}
+
+
+def background_roi(ref: dict | None, shift, box) -> tuple[np.ndarray, int, int] | None:
+    """(array, x0, y0): the reference's background over box (u0, u1, v0, v1) of this frame,
+    carried through the frame's weave `shift` (bilinear); None without a background."""
+    if ref is None or ref.get("background") is None or shift is None:
+        return None
+    bg = ref["background"]
+    h, w = bg.shape
+    x0, x1 = max(int(math.floor(box[0])), 0), min(int(math.ceil(box[1])) + 1, w)
+    y0, y1 = max(int(math.floor(box[2])), 0), min(int(math.ceil(box[3])) + 1, h)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    dx, dy, deg = shift
+    cx, cy = ref["pp"]
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    # unweave (u, v) -> reference, for u = x0 + column, v = y0 + row
+    ux, uy = x0 - cx - dx, y0 - cy - dy
+    M = np.array([[c, s, c * ux + s * uy + cx], [-s, c, -s * ux + c * uy + cy]])
+    roi = cv2.warpAffine(bg, M, (x1 - x0, y1 - y0),
+                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                         borderMode=cv2.BORDER_REPLICATE)
+    return roi, x0, y0
