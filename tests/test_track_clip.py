@@ -43,6 +43,15 @@ def max_clip(tmp_path_factory):
     return out, d
 
 
+@pytest.fixture(scope="module")
+def far_clip(tmp_path_factory):
+    """The last 0.6 s before the net (410-460 ft): the base 40-65 px across, the net's mesh
+    lines as wide as its edge blur, every defect at its largest."""
+    out = tmp_path_factory.mktemp("far")
+    d = _render(out, ["mitchel6", "milliken10"], (7.8, 8.4), "max", seed=13)
+    return out, d
+
+
 def _check(out, d, cam, limit):
     clip = out / "clips" / cam
     res, _ = track_clip(clip, read_sidecar(clip), d.model, workers=1, progress=False)
@@ -126,3 +135,9 @@ def test_bad_input_is_one_line_exit_2(random_clip, tmp_path, capsys, args, msg):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert msg in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+@pytest.mark.parametrize("cam,limit", [("milliken10", 0.10), ("mitchel6", 0.18)])
+def test_far_range_accuracy_with_every_defect_at_its_largest(far_clip, cam, limit):
+    out, d = far_clip
+    _check(out, d, cam, limit)

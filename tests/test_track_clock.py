@@ -7,12 +7,12 @@ import pytest
 from annulus.track.clock import _overlap, fit_clock, release_from_lamp
 
 
-def _clip(rng, nominal, binary=False, flicker=0.03, noise=2.0):
-    f = nominal * (1 + rng.uniform(-0.03, 0.03))
+def _clip(rng, nominal, binary=False, flicker=0.03, noise=2.0, data=(1.0, 8.5), f=None):
+    f = nominal * (1 + rng.uniform(-0.03, 0.03)) if f is None else f
     tau = -rng.uniform(5, 10) + 0.25 / f
     k = np.arange(int(20 * f))
     s = tau + k / f
-    keep = ((s > -0.5) & (s < 0.5)) | ((s > 1.0) & (s < 8.5))
+    keep = ((s > -0.5) & (s < 0.5)) | ((s > data[0]) & (s < data[1]))
     k, s = k[keep], s[keep]
     e = 0.5 / f
     ov = _overlap(s, e, 0.1, 0.010)
@@ -72,3 +72,19 @@ def test_damaged_frames_inside_a_pulse_and_the_release_segment(nominal):
     assert abs(c.fps / f - 1) < 2e-4
     assert abs(c.tau_s - tau) < 2e-3
     assert np.isfinite(c.release_lamp_t_s) and abs(c.release_lamp_t_s) < 2.6e-3 + 0.5 / f
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("f", [100.75, 101.3, 98.9, None])
+def test_short_data_segment_after_a_long_gap(seed, f):
+    """Only the last 0.6 s before the net scanned after the release segment: a pulse that
+    lights one whole frame reads to the frame, so counting the pulses across the 7-s gap
+    from the release segment's spacing alone can be one off (a 100-ms error); the box's
+    graded levels (the exposure's overlap with the pulse) settle the count. (A box drawn
+    lit-or-dark cannot: both counts then fit a segment this short.)"""
+    rng = np.random.default_rng(100 + seed)
+    k, box, rel, f, tau = _clip(rng, 100.0, data=(7.8, 8.4), f=f)
+    c = fit_clock(k, box, rel, 100.0)
+    assert c is not None
+    assert abs(c.fps / f - 1) < 2e-4
+    assert abs(c.tau_s - tau) < 2e-3

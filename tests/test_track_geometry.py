@@ -83,3 +83,31 @@ def test_light_parallax_is_not_ignored(drop):
                                                   meas.light_y_px - meas.cy_px)
                                          / meas.a_px * (7 * IN) / L, 0, 1)))
     assert np.sqrt(np.mean((naive - truth.alpha_t_deg) ** 2)) > 0.3
+
+
+@pytest.mark.parametrize("scale", [0.5, 3.0])
+def test_calibrated_sigmas_follow_the_series_scatter(scale):
+    """Axes coning at 0.4 Hz with a 3-Hz, 4-deg nutation on top and white noise `scale`
+    times the stated sigma: the calibrated sigma is the true noise within 10 % (median; 90 % of the frames within 25 %), and the
+    motion itself (no noise) does not pass for noise."""
+    from annulus.track.geometry import calibrate_sigma
+
+    rng = np.random.default_rng(7)
+    t = np.arange(600) / 100.0
+    tilt = (np.radians(8) * np.exp(2j * np.pi * 0.4 * t)
+            + np.radians(4) * np.exp(-2j * np.pi * 3.0 * t))
+    stated = np.full(len(t), np.radians(0.03)) * (1 + 0.5 * np.sin(t))   # varies along
+    noisy = tilt + scale * stated * (rng.normal(size=len(t)) + 1j * rng.normal(size=len(t)))
+
+    def axes(z):
+        v = np.column_stack([z.real, z.imag, -np.ones(len(z))])
+        return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    frames = np.arange(len(t))
+    frames[300:] += 3   # a gap in the film numbering
+    got = calibrate_sigma(frames, axes(noisy), stated)
+    ratio = got / (scale * stated)
+    assert abs(np.median(ratio) - 1) < 0.1
+    assert np.mean(np.abs(ratio - 1) < 0.25) > 0.9
+    clean = calibrate_sigma(frames, axes(tilt), stated)
+    assert np.median(clean / stated) < 0.1

@@ -107,27 +107,14 @@ def release_from_lamp(k: np.ndarray, level: np.ndarray) -> float:
     return float(0.5 * (kl + 0.25 + kd - 0.25))  # fell in the closed half of the shutter
 
 
-def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal_fps: float,
-              period: float = 0.1, pulse: float = 0.010) -> Clock | None:
-    """Fit tau and f to one clip's timing-box levels (frames in order, damaged ones left out)."""
-    k = np.asarray(k, float)
-    n = _normalise(np.asarray(box, float))
-    groups = _pulse_groups(k, n)
-    if len(groups) < 3:
-        return None
-    kr = release_from_lamp(k, np.asarray(release_level, float))
-    # Pulse numbering: spacing is period * f frames. Number the runs in order, refitting the
-    # spacing as the span grows, so a 3% rate error never skips a pulse across the scan gap.
-    cents = np.array([g[0] for g in groups])
-    j = np.zeros(len(cents))
-    b = period * nominal_fps
-    for i in range(1, len(cents)):
-        j[i] = j[i - 1] + max(1.0, np.round((cents[i] - cents[i - 1]) / b))
-        if i >= 2:
-            b = np.polyfit(j[: i + 1], cents[: i + 1], 1)[0]
-    f = b / period
-    # A pulse centre is at stamp time period*j + pulse/2 (exposure-trapezoid centre).
+def _fit_numbered(k, n, cents, j, kr, period, pulse):
+    """(least-squares result, mean frame) of the clock model fitted to every frame's level,
+    starting from the pulse numbering j of the lit runs' centres."""
     b, a = np.polyfit(j, cents, 1)  # cents = a + b j  -> frame of pulse j
+    f = b / period
+    if not (np.isfinite(f) and f > 0):
+        return None
+    # A pulse centre is at stamp time period*j + pulse/2 (exposure-trapezoid centre).
     if np.isfinite(kr):
         j_rel = np.round((kr - a) / b - pulse / 2 / period)  # pulse index of release
     else:
@@ -154,7 +141,42 @@ def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal
                           f_scale=0.05, x_scale=[1e-4, 1e-3, 0.01, 0.01, 1e-4])
         if best is None or r.cost < best.cost:
             best = r
-    res = best
+    return best, km
+
+
+def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal_fps: float,
+              period: float = 0.1, pulse: float = 0.010) -> Clock | None:
+    """Fit tau and f to one clip's timing-box levels (frames in order, damaged ones left out)."""
+    k = np.asarray(k, float)
+    n = _normalise(np.asarray(box, float))
+    groups = _pulse_groups(k, n)
+    if len(groups) < 3:
+        return None
+    kr = release_from_lamp(k, np.asarray(release_level, float))
+    # Pulse numbering: spacing is period * f frames. Number the runs in order, refitting the
+    # spacing as the span grows, so a 3% rate error never skips a pulse across the scan gap.
+    cents = np.array([g[0] for g in groups])
+    j = np.zeros(len(cents))
+    b = period * nominal_fps
+    for i in range(1, len(cents)):
+        j[i] = j[i - 1] + max(1.0, np.round((cents[i] - cents[i - 1]) / b))
+        if i >= 2:
+            b = np.polyfit(j[: i + 1], cents[: i + 1], 1)[0]
+    # A single lit frame a pulse reads to the whole frame, so across a long gap (a short
+    # data segment) the count of pulses can still be one off: the numbering whose fit of
+    # every frame's level is best decides.
+    gap = int(np.argmax(np.diff(cents))) + 1 if len(cents) > 1 else len(cents)
+    best = None
+    for dj in (0.0, -1.0, 1.0):
+        jj = j + dj * (np.arange(len(j)) >= gap)
+        if np.any(np.diff(jj) < 1):
+            continue
+        r = _fit_numbered(k, n, cents, jj, kr, period, pulse)
+        if r is not None and (best is None or r[0].cost < best[0].cost):
+            best = r
+    if best is None:
+        return None
+    res, km = best
     J = res.jac
     dof = max(len(n) - 5, 1)
     s2 = 2 * res.cost / dof

@@ -197,18 +197,61 @@ def smooth_axes(t: np.ndarray, n: np.ndarray, sig: np.ndarray, window_s: float
     return n, sig
 
 
+# fourth difference: white noise of sigma s gives s; the body's fastest motion (nutation,
+# 2-3 Hz at 100 frames/s) passes with under 0.2 % of its amplitude
+_D4 = np.array([1.0, -4.0, 6.0, -4.0, 1.0]) / math.sqrt(70.0)
+
+
+def calibrate_sigma(frames: np.ndarray, n: np.ndarray, sig: np.ndarray,
+                    half_window: int = 75) -> np.ndarray:
+    """Per-frame axis sigmas scaled to the scatter the series itself shows.
+
+    The fit residuals behind `sig` miss part of the error (edge-model limits, texture, the
+    saturated light's shape), so the scatter of the unsmoothed unit-vector series about its
+    local trend (fourth difference over five consecutive frames, which the body's motion
+    does not reach) is compared with it: the scale is the running median, over
+    +-half_window frames, of |d4|^2 / sig^2 against that of a chi-square with 2 degrees of
+    freedom. Frames without five consecutive neighbours take the nearest scale; a series
+    too short to tell keeps its sigmas."""
+    sig = np.asarray(sig, float)
+    good = np.all(np.isfinite(n), axis=1) & np.isfinite(sig) & (sig > 0)
+    idx = np.flatnonzero(good)
+    z2 = np.full(len(sig), np.nan)
+    if len(idx) >= 5:
+        fr = frames[idx]
+        run = (fr[4:] - fr[:-4]) == 4
+        j = np.flatnonzero(run) + 2   # centre of each run of five
+        if len(j):
+            d4 = sum(_D4[k] * n[idx[j - 2 + k]] for k in range(5))
+            z2[idx[j]] = np.sum(d4**2, axis=1) / sig[idx[j]] ** 2
+    have = np.flatnonzero(np.isfinite(z2))
+    if len(have) < 20:
+        return sig
+    med = pd.Series(z2[have]).rolling(2 * half_window + 1, center=True, min_periods=10).median()
+    k2 = med.to_numpy() / (2.0 * math.log(2.0))   # the median of chi-square(2) is 2 ln 2
+    k2 = pd.Series(k2).bfill().ffill().to_numpy()
+    scale = np.interp(np.arange(len(sig)), have, np.sqrt(np.maximum(k2, 1e-6)))
+    return sig * scale
+
+
 def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
                        smooth_s: float = 0.15, window_z_s: float = 1.0) -> pd.DataFrame:
     """alpha_light/ellipse/t (deg), sigma_alpha_deg, phase_deg, roll_deg against the c.g.'s
-    3-D velocity. Axis estimates are smoothed over smooth_s (0: per-frame values). Frames
-    without a base centre or time are left NaN."""
+    3-D velocity. The per-frame sigmas of the two axis estimates are first scaled to their
+    own scatter (`calibrate_sigma`; sig_nl_rad and sig_ne_rad are replaced), then the axes
+    are smoothed over smooth_s (0: per-frame values). Frames without a base centre or time
+    are left NaN."""
     d_cg = model.cg_to_base_ft
     ok = np.isfinite(att.base_x_ft.to_numpy()) & np.isfinite(att.t_s.to_numpy())
     t_all = att.t_s.to_numpy()
-    nl, sl = smooth_axes(t_all, att[["nl_x", "nl_y", "nl_z"]].to_numpy(),
-                         att.sig_nl_rad.to_numpy(), smooth_s)
-    ne, se = smooth_axes(t_all, att[["ne_x", "ne_y", "ne_z"]].to_numpy(),
-                         att.sig_ne_rad.to_numpy(), smooth_s)
+    frames = att.frame.to_numpy() if "frame" in att else np.arange(len(att))
+    n_l = att[["nl_x", "nl_y", "nl_z"]].to_numpy()
+    n_e = att[["ne_x", "ne_y", "ne_z"]].to_numpy()
+    # the per-frame sigmas, scaled to the series' own scatter, go on to fusion as well
+    att = att.assign(sig_nl_rad=calibrate_sigma(frames, n_l, att.sig_nl_rad.to_numpy()),
+                     sig_ne_rad=calibrate_sigma(frames, n_e, att.sig_ne_rad.to_numpy()))
+    nl, sl = smooth_axes(t_all, n_l, att.sig_nl_rad.to_numpy(), smooth_s)
+    ne, se = smooth_axes(t_all, n_e, att.sig_ne_rad.to_numpy(), smooth_s)
     wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
     we = np.where(np.isfinite(se) & np.all(np.isfinite(ne), 1), 1 / np.maximum(se, 1e-9)**2, 0.0)
     comb = np.nan_to_num(nl) * wl[:, None] + np.nan_to_num(ne) * we[:, None]
