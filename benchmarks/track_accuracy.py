@@ -1,7 +1,7 @@
 """Tracker accuracy against the renderer's truth, by camera and by range bin.
 
     python benchmarks/track_accuracy.py [--defects random|max|none] [--window 2:8.4]
-        [--cameras mitchel10,mitchel6,...] [--out /tmp/annulus-acc] [--effect NAME]
+        [--cameras mitchel10,mitchel6,...] [--out /tmp/annulus-acc] [--effect NAME] [--reuse]
 
 Renders drop 16's description (effect replaced by --effect, default none) for the cameras and
 window, tracks each clip, and prints the errors issue 3 bounds: alpha_t RMS (10-in <= 0.10 deg,
@@ -36,6 +36,8 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=16)
     p.add_argument("--out", default="/tmp/annulus-acc")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--reuse", action="store_true",
+                   help="track the render already in --out (made with the same arguments)")
     a = p.parse_args()
     desc = load_description(ROOT / "pipelines" / "drop16.toml")
     desc = replace(desc, effect=a.effect, effect_params=(), seed=a.seed).with_film(
@@ -44,7 +46,8 @@ def main() -> None:
     cams = a.cameras.split(",")
     out = Path(a.out)
     start = time.time()
-    render_drop(plan_drop(desc, cams, (t0, t1)), out, workers=a.workers, progress=False)
+    if not (a.reuse and (out / "manifest.toml").exists()):
+        render_drop(plan_drop(desc, cams, (t0, t1)), out, workers=a.workers, progress=False)
     print(f"rendered {len(cams)} cameras, window {t0}-{t1} s, defects {a.defects} "
           f"in {time.time() - start:.0f} s")
     rows = []

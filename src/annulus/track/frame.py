@@ -239,8 +239,9 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
 
     A free fit needs enough arc; an edge with less borrows b/a and the angle from the other
     edge (or the previous frame) and fits only its centre and size. `close`: outer0 is
-    within about a pixel (from locate's moments), so one band pass is enough; the inner
-    edge, guessed from the fitted outer one, always is. `background(box)` gives the
+    within a pixel or two (locate's moments, or the previous frame's fit: the base moves
+    and grows less than that in a frame), well inside the 5-px band, so one band pass is
+    enough; the inner edge, guessed from the fitted outer one, always is. `background(box)` gives the
     background behind the base over a box of this frame (`weave.background_roi`), or None.
     """
     ring = (1 - INNER_RATIO) * outer0.a
@@ -358,7 +359,7 @@ def _measure(image, picture_columns, prior, background=None) -> FrameMeasurement
     if prior is not None and prior.outer is not None:
         partial = _cut(prior.outer, window)
         fo, fi, fid = _fit_base(img, prior.outer, prior.inner, window, dn_scale, partial,
-                                prior.outer, close=False, background=background)
+                                prior.outer, background=background)
         if not fo or not fi:
             fo = fi = None
     if fo is None:
