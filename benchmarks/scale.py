@@ -7,11 +7,16 @@ Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulu
 
 - tracking frames/s against decode-only frames/s on the same clip (one process each);
 - tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
-  (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them);
+  (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them), timed after
+  the cluster is up and each worker warmed (`annulus.track.measure.warm_up`); the start-up
+  is printed apart;
 - one simulated 6-DOF drop (release to net) and one single-drop fit (`annulus.match.fit_drop`
   on `annulus.match.synthetic_track`), after a warm-up call each;
-- annulus-drop on the whole drop without the cache (local processes, --workers 2) against
-  the time to decode all its frames in one process.
+- annulus-drop on the whole drop without the cache (local processes, --workers 2, start-up
+  of its worker pool included) against the time to decode all its frames in one process,
+  and where that run's time went, stage by stage (the fit runs alongside the diagnosis, so
+  its line is only the wait for it), with the rerun recording (--rerun, not in the end to
+  end) timed after it.
 
 BLAS threads are limited to one before numpy loads. Timings are of one run each: on a
 machine shared with other work, say so beside the numbers.
@@ -56,21 +61,86 @@ def _decode_s(folder: Path) -> tuple[int, float]:
     return n, time.perf_counter() - t0
 
 
-def _track_on_cluster(clips: dict, model, n_workers: int) -> float:
-    """Seconds to track every clip on a fresh LocalCluster of n_workers (started, and its
-    workers' imports warmed, before the clock starts)."""
+def _track_on_cluster(clips: dict, model, n_workers: int) -> tuple[float, float]:
+    """(start-up, tracking) seconds on a fresh LocalCluster of n_workers: start-up is the
+    cluster's start and every worker's warm-up, then the clock for tracking every clip."""
     from distributed import Client, LocalCluster
 
     from annulus.cluster import submit_plan, submit_rest
+    from annulus.track.measure import warm_up
 
+    t0 = time.perf_counter()
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.run(lambda: __import__("annulus.track.measure"))
-        t0 = time.perf_counter()
+        client.wait_for_workers(n_workers)
+        client.run(warm_up)
+        t1 = time.perf_counter()
         plans = {f: submit_plan(client, f, spec, 2) for f, spec in clips.items()}
         futs = submit_rest(client, plans, clips, model)
         client.gather(list(futs.values()))
-        return time.perf_counter() - t0
+        return t1 - t0, time.perf_counter() - t1
+
+
+STAGES = {  # label: where annulus-drop spends it (in this process)
+    "tracking": ("annulus.cache.stages", "DropStages", "track"),
+    "fusion (with tracking)": ("annulus.cache.stages", "DropStages", "fuse"),
+    "diagnosis (fit alongside)": ("annulus.cache.stages", "DropStages", "diagnose"),
+    "fit (what is left of it)": ("annulus.cache.stages", "DropStages", "fit"),
+    "figures": ("annulus.report.figures", None, ("alpha_vs_impact", "alpha_beta", "residuals",
+                                                 "diagnosis")),
+}
+
+
+@contextlib.contextmanager
+def _stage_clock(seen: dict):
+    """Sum of wall seconds in each of STAGES' functions while inside; restored after."""
+    import importlib
+
+    undo = []
+
+    def timed(f, label):
+        def g(*a, **kw):
+            t = time.perf_counter()
+            try:
+                return f(*a, **kw)
+            finally:
+                seen[label] = seen.get(label, 0.0) + time.perf_counter() - t
+        return g
+
+    for label, (mod, cls, names) in STAGES.items():
+        owner = importlib.import_module(mod)
+        owner = getattr(owner, cls) if cls else owner
+        for n in (names,) if isinstance(names, str) else names:
+            undo.append((owner, n, getattr(owner, n)))
+            setattr(owner, n, timed(getattr(owner, n), label))
+    try:
+        yield seen
+    finally:
+        for owner, n, f in reversed(undo):
+            setattr(owner, n, f)
+
+
+def _breakdown(seen: dict, total: float) -> list[tuple[str, str, str]]:
+    fuse = seen.get("fusion (with tracking)", 0.0) - seen.get("tracking", 0.0)
+    parts = {"tracking": seen.get("tracking", 0.0), "fusion": fuse,
+             **{k: v for k, v in seen.items() if k not in ("tracking",
+                                                           "fusion (with tracking)")}}
+    parts["the rest (outputs, report, imports)"] = total - sum(parts.values())
+    rows = [(f"  {k}", f"{v:.2f} s", "") for k, v in parts.items()]
+    rows.append(("  after tracking", f"{total - parts['tracking']:.2f} s", ""))
+    return rows
+
+
+def _recording_s(result: dict, drop: Path, model, out: Path) -> float:
+    from annulus.cli.drop import write_recording
+    from annulus.match import bracket_curves
+
+    fd = result["stages"].fuse(drop / "manifest.toml")  # the run's, remembered
+    t = time.perf_counter()
+    write_recording(out / "drop.rrd", fd, bracket_curves(result["fit"], result["data"]),
+                    fit=result["fit"], model=model, clips=result["stages"].clip_folders,
+                    pool=result["stages"].local_pool())
+    return time.perf_counter() - t
 
 
 def main() -> None:
@@ -105,11 +175,13 @@ def main() -> None:
     rows.append((f"tracking / decode frames/s ({clip.name}, {n} frames, 1 process)",
                  f"{n / trk:.1f} / {n / dec:.1f} = {dec / trk:.2f}x", ">= 0.8x"))
 
-    # 2. a whole drop's clips on 2 workers against 1
-    t_one = _track_on_cluster(clips, m.model, 1)
-    t_two = _track_on_cluster(clips, m.model, 2)
-    rows.append((f"tracking {len(clips)} clips, 2 workers vs 1 (LocalCluster)",
+    # 2. a whole drop's clips on 2 workers against 1, after each cluster's start-up
+    up_one, t_one = _track_on_cluster(clips, m.model, 1)
+    up_two, t_two = _track_on_cluster(clips, m.model, 2)
+    rows.append((f"tracking {len(clips)} clips, 2 workers vs 1 (LocalCluster, warm)",
                  f"{t_one:.1f} s / {t_two:.1f} s = {t_one / t_two:.2f}x", ">= 1.8x"))
+    rows.append(("  cluster start-up and warm-up, 1 / 2 workers (not in the above)",
+                 f"{up_one:.1f} s / {up_two:.1f} s", ""))
 
     # 3. one simulated drop; 4. one single-drop fit
     sp = SimParams(model_of("model3"), 1.32, -0.10)
@@ -130,20 +202,29 @@ def main() -> None:
     # 5. the whole drop end to end against decoding all its frames
     decoded = [_decode_s(f) for f in clips]
     n_all, dec_all = sum(x[0] for x in decoded), sum(x[1] for x in decoded)
-    with tempfile.TemporaryDirectory() as tmp:
+    import annulus.cli.drop as drop_mod
+
+    results = []
+    analyse = drop_mod.analyse_drop
+    drop_mod.analyse_drop = lambda *a, **kw: results.append(analyse(*a, **kw)) or results[-1]
+    with tempfile.TemporaryDirectory() as tmp, _stage_clock({}) as seen:
         t = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):
             code = drop_main([str(drop / "manifest.toml"), "--out", tmp, "--no-cache",
                               "--workers", "2"])
         e2e = time.perf_counter() - t
-    assert code == 0, code
+        drop_mod.analyse_drop = analyse
+        assert code == 0, code
+        rec = _recording_s(results[0], drop, m.model, Path(tmp))
     rows.append((f"annulus-drop end to end / decode all {n_all} frames",
                  f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.5x"))
+    rows += _breakdown(seen, e2e)
+    rows.append(("  rerun recording (--rerun; not in the end to end)", f"{rec:.2f} s", ""))
 
     print(f"\ndrop {drop} ({len(clips)} clips, {os.cpu_count()} cores); one run each")
     w = max(len(r[0]) for r in rows)
     for what, value, target in rows:
-        print(f"{what:<{w}}  {value:<32} target {target}")
+        print(f"{what:<{w}}  {value:<32} {'target ' + target if target else ''}".rstrip())
 
 
 if __name__ == "__main__":

@@ -122,3 +122,36 @@ def test_stage_entry_from_other_fields_is_a_miss(tmp_path):
     assert c.get("track", "k") is None
     c.put("track", "k", replace(clock, fps=99.0))
     assert c.get("track", "k").fps == 99.0
+
+
+def test_stored_diagnosis_round_trips(tmp_path):
+    """A Diagnosis's extensions hold functions (no JSON): stored by name, with its input left
+    out, and restored whole (`annulus.cache.diagnosis`)."""
+    from annulus.cache.diagnosis import restore, storable
+    from annulus.diagnose.channels import ChannelFit
+    from annulus.diagnose.extensions import EXTENSIONS
+    from annulus.diagnose.select import Candidate, Diagnosis
+    from annulus.diagnose.xifit import XiFit
+
+    base = XiFit(EXTENSIONS["none"], {"Cdyn": -0.1, "Cmalpha": -0.16}, ("Cdyn", "Cmalpha"),
+                 812.5, 0.071, 398, {"Cdyn": 0.011}, 1.1, 3.2, True,
+                 np.array([0.1 + 0.2j, -1 / 3 + 0j]), (-0.1, 0.01))
+    ext = replace(base, ext=EXTENSIONS["nonlinear_static"], chi2=400.25,
+                  theta={"Cdyn": -0.12, "Cmalpha": -0.15, "cma2": 0.02}, rms_deg=0.05)
+    side = ChannelFit("p", 2.0, 1.0, 100, 1.5, 1, {"Clp": -0.01}, 0.8)
+    cands = (Candidate("nonlinear_static", 40.2, 40.2, ext, None, {"cma2": 0.02}),
+             Candidate("roll_decay", 3.1, 0.0, None, side, {"Clp": -0.01}))
+    inp = object()
+    d = Diagnosis("nonlinear_static", base, cands[0], cands, 0.07, {"check": "x", "ratio": 0.5},
+                  {"peaks": [], "white": np.float64(0.3)}, "evidence", inp)
+    with pytest.raises(TypeError):
+        codec.encode(replace(d, input=None))
+    c = StageCache(tmp_path, log=lambda m: None)
+    c.put("diagnose", "k", storable(d))
+    back = restore(c.get("diagnose", "k"), inp)
+    assert back.input is inp and back.to_json() == d.to_json()
+    assert back.baseline.ext is EXTENSIONS["none"]
+    assert back.extended.fit.ext is EXTENSIONS["nonlinear_static"]
+    assert back.candidates[1].fit is None and back.candidates[1].side == side
+    assert np.array_equal(back.baseline.resid_deg, base.resid_deg)
+    assert back.extended.fit.theta == ext.theta and back.held_out == d.held_out

@@ -77,12 +77,16 @@ def test_drop_outputs(first_run):
 
 @pytest.fixture
 def counted(monkeypatch):
-    """Calls of the tracker (profiles) and of the single-drop fit."""
+    """Calls of the tracker (profiles), of the single-drop fit and of the diagnosis, all in
+    this process (no worker pool for the fits)."""
+    import annulus.diagnose.select
     import annulus.match
     import annulus.track.run
+    from annulus.cache import DropStages
 
-    calls = {"track": [], "fit": 0}
+    calls = {"track": [], "fit": 0, "diagnose": 0}
     track, fit = annulus.track.run.track_clip, annulus.match.fit_drop
+    diagnose = annulus.diagnose.select.diagnose
 
     def count_track(path, spec, *a, **kw):
         calls["track"].append(spec.profile)
@@ -92,8 +96,14 @@ def counted(monkeypatch):
         calls["fit"] += 1
         return fit(*a, **kw)
 
+    def count_diagnose(*a, **kw):
+        calls["diagnose"] += 1
+        return diagnose(*a, **kw)
+
     monkeypatch.setattr(annulus.track.run, "track_clip", count_track)
     monkeypatch.setattr(annulus.match, "fit_drop", count_fit)
+    monkeypatch.setattr(annulus.diagnose.select, "diagnose", count_diagnose)
+    monkeypatch.setattr(DropStages, "local_pool", lambda self: None)
     return calls
 
 
@@ -104,7 +114,7 @@ def test_rerun_reuses_finished_stages(first_run, short_drop, tmp_path, counted):
     for f in OUTPUTS:
         (res / f).unlink()
     assert main([str(short_drop / "manifest.toml"), "--out", str(res)]) == 0
-    assert counted == {"track": [], "fit": 0}
+    assert counted == {"track": [], "fit": 0, "diagnose": 0}
     for f in OUTPUTS:
         assert (res / f).read_bytes() == before[f], f
 
@@ -118,9 +128,63 @@ def test_changed_frame_retracks_only_its_clip(first_run, short_drop, tmp_path, c
     img[700:704, 900:904] = 255 - img[700:704, 900:904]
     assert cv2.imwrite(str(frame), img)
     assert main([str(footage / "manifest.toml"), "--out", str(res)]) == 0
-    assert counted["track"] == ["milliken6"]
     assert len(list((res / ".cache" / "track").glob("*.json"))) == 3
     assert len(list((res / ".cache" / "fuse").glob("*.json"))) == 2
+    # the fit and the diagnosis are keyed by the fused data: rerun only if it changed, and
+    # then stored beside the first run's
+    n = len(list((res / ".cache" / "fit").glob("*.json"))) - 1
+    assert counted == {"track": ["milliken6"], "fit": n, "diagnose": n} and n in (0, 1)
+    assert len(list((res / ".cache" / "diagnose").glob("*.json"))) == 1 + n
+    if n == 0:
+        for f in ("fit.json", "diagnosis.json"):
+            assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+
+
+def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_path,
+                                                  monkeypatch):
+    """From first_run's tracks, the fit and the diagnosis on the local worker pool (as with
+    --workers 2) and in this process (as with one): the same files as first_run's, byte for
+    byte. (Tracking itself splits clips by the worker count: its own cache key.)"""
+    from annulus.cache import DropStages
+    from annulus.cli.drop import _json, _speed
+    from annulus.diagnose.inputs import from_fused
+    from annulus.footage.manifest import read_manifest
+    from annulus.match import DropData
+
+    submitted = []
+    real = DropStages.local_pool
+
+    class Spy:
+        def __init__(self, pool):
+            self.pool = pool
+
+        def submit(self, fn, *a, **kw):
+            submitted.append(fn.__name__)
+            return self.pool.submit(fn, *a, **kw)
+
+    monkeypatch.setattr(DropStages, "local_pool",
+                        lambda self: None if (p := real(self)) is None else Spy(p))
+    mf = short_drop / "manifest.toml"
+    m = read_manifest(mf, check_clips=False)
+    for pool in (True, False):
+        cache = tmp_path / f"cache-{pool}"
+        for part in ("track", "digests"):  # tracks only: fuse, fit and diagnose run again
+            shutil.copytree(first_run / ".cache" / part, cache / part)
+        st = DropStages(cache, workers=2, progress=False, pool=pool)
+        fd = st.fuse(mf)
+        data = DropData.from_track(fd.table, m.model)
+        st.prefetch_fit(data, profile=True)
+        diag = st.diagnose(from_fused(fd, m.model), speed_fps=_speed(fd.table, m.model))
+        fit = st.fit(data, profile=True)
+        assert [h[0] for h in st.cache.hits] == ["track", "track"]
+        assert {mi[0] for mi in st.cache.misses} == {"fuse", "fit", "diagnose"}
+        assert _json(fit.to_json()) == (first_run / "fit.json").read_text(), pool
+        assert _json(diag.to_json()) == (first_run / "diagnosis.json").read_text(), pool
+        if pool:
+            assert submitted.count("fit_drop") == 1, submitted
+            assert submitted.count("_fit_extension") >= 8, submitted
+            submitted.clear()
+    assert submitted == []
 
 
 def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
@@ -168,10 +232,12 @@ def test_dask_cluster_run_is_the_local_run(first_run, short_drop, tmp_path, caps
                                   dashboard_address=None) as cluster:
         assert main([str(short_drop / "manifest.toml"), "--out", str(res),
                      "--scheduler", cluster.scheduler_address]) == 0
-    for f in ("fused.csv", "fit.json", "tracks/mitchel10.csv", "tracks/milliken6.csv"):
+    for f in ("fused.csv", "fit.json", "diagnosis.json", "tracks/mitchel10.csv",
+              "tracks/milliken6.csv"):
         assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
     assert len(list((res / ".cache" / "track").glob("*.json"))) == 2
     assert len(list((res / ".cache" / "fit").glob("*.json"))) == 1
+    assert len(list((res / ".cache" / "diagnose").glob("*.json"))) == 1
     capsys.readouterr()
     assert main([str(short_drop / "manifest.toml"), "--out", str(res),
                  "--scheduler", "tcp://127.0.0.1:9"]) == 2

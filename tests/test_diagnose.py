@@ -75,6 +75,15 @@ def test_whiteness_and_trend():
     assert abs(tr["slope"] - 0.05) < 0.005 and tr["t_stat"] > 10
 
 
+def test_extensions_pickle_by_reference():
+    # the candidates' fits run on a spawned process pool: their setters must pickle by name
+    import pickle
+
+    for name, ext in EXTENSIONS.items():
+        back = pickle.loads(pickle.dumps(ext))
+        assert back == ext and back.sim is ext.sim, name
+
+
 def test_delta_bic_closed_form():
     # n/tau independent residuals, sums 2:1, one parameter: (n/τ) ln 2 - ln(n/τ)
     assert math.isclose(delta_bic(2.0, 1.0, 1000, 2.0, 1), 500 * math.log(2) - math.log(500))

@@ -1,6 +1,7 @@
-"""annulus-drop's stages with the cache in front: each clip's tracking, the fusion, the fit
-and the campaign fit are looked up by the content of their inputs before they are run, and
-stored as soon as they finish, so an interrupted run loses only the stage it was in.
+"""annulus-drop's stages with the cache in front: each clip's tracking, the fusion, the fit,
+the diagnosis and the campaign fit are looked up by the content of their inputs before they
+are run, and stored as soon as they finish, so an interrupted run loses only the stage it was
+in.
 
 Keys (see `annulus.cache.store`), besides each stage's code digest:
 
@@ -9,11 +10,16 @@ Keys (see `annulus.cache.store`), besides each stage's code digest:
 - fuse: each clip's track key (or why it is missing), the manifest's fields (not its path),
   paper_from_s;
 - fit: the DropData (fused samples, model, roll rate) and the fit options;
+- diagnose: the DiagnosisInput and the speed (`annulus.cache.diagnosis` for its stored form);
 - campaign: the drops' DropData and the options.
 
 `DropStages.fuse` does what `annulus.fuse.fuse.fuse_drop` does (same notes and errors for
 missing or unreadable clips; keep the two in step) with `track_clip` and `fuse_tracks`
 behind the cache.
+
+Without a cluster and with workers > 1, the fit and the diagnosis's candidate fits run on
+tracking's process pool (`track_run.worker_pool`) once this process has started it; the
+results are those of one process.
 """
 
 from __future__ import annotations
@@ -30,6 +36,8 @@ BASE = ("__init__.py", "errors.py", "cache")
 TRACK_CODE = (*BASE, "track", "geometry", "footage", "world", "physics")
 FUSE_CODE = (*TRACK_CODE, "fuse")
 FIT_CODE = (*BASE, "match", "physics", "world")
+DIAG_CODE = (*FIT_CODE, "diagnose", "fuse")
+_STARTED: set[int] = set()  # worker counts whose pool this process started for tracking
 
 
 class DropStages:
@@ -47,13 +55,18 @@ class DropStages:
         Run the stages on this Dask cluster (`annulus.cluster`); results come back here and
         are cached here. `workers` still sets how each clip is split (4 x workers frame
         ranges), so the results are those of a local run with as many workers.
+    pool : bool or None
+        Run the fit and the diagnosis's fits on the local worker pool (workers > 1, no
+        client): None when this process already started it for tracking (a fresh pool's
+        start-up costs more than they gain), True always, False never.
     """
 
     def __init__(self, cache_dir: str | Path | None, workers: int = 1, progress: bool = True,
-                 client=None):
+                 client=None, pool: bool | None = None):
         self.workers = workers
         self.progress = progress
         self.client = client
+        self.use_pool = pool
         self.pending: dict = {}  # started on the cluster, collected by the stage's method
         self._plans: dict = {}
         self._fused: dict = {}
@@ -65,6 +78,14 @@ class DropStages:
         if self.progress:
             print(msg, file=sys.stderr)
 
+    def local_pool(self):
+        """The process pool for the fits (see `pool`), or None to run them here."""
+        if self.client is not None or self.workers <= 1 or self.use_pool is False:
+            return None
+        if self.use_pool is None and self.workers not in _STARTED:
+            return None
+        return track_run.worker_pool(self.workers)
+
     def run(self, fn, *args, **kw):
         """fn(*args, **kw): on the cluster with a client (the result comes back here)."""
         if self.client is None:
@@ -72,10 +93,14 @@ class DropStages:
         return self.client.submit(fn, *args, pure=False, **kw).result()
 
     def prefetch(self, tag, fn, *args, **kw) -> None:
-        """With a client, start fn(*args, **kw) on the cluster now; `take(tag, ...)` collects
-        it. Without one, nothing (take computes it)."""
+        """Start fn(*args, **kw) now, on the cluster or else the local pool; `take(tag, ...)`
+        collects it. Without either, nothing (take computes it)."""
+        if tag in self.pending:
+            return
         if self.client is not None:
             self.pending[tag] = self.client.submit(fn, *args, pure=False, **kw)
+        elif (pool := self.local_pool()) is not None:
+            self.pending[tag] = pool.submit(fn, *args, **kw)
 
     def take(self, tag, fn, *args, **kw):
         """The result of what `prefetch(tag, ...)` started, else fn(*args, **kw) (`run`)."""
@@ -156,6 +181,8 @@ class DropStages:
         else:
             ct, _ = track_run.track_clip(folder, spec, model, workers=self.workers,
                                          progress=self.progress)
+            if self.workers > 1:
+                _STARTED.add(self.workers)
         if key is not None:
             self.cache.put("track", key, ct, {"clip": str(folder), "profile": spec.profile})
         return ct, key
@@ -243,15 +270,43 @@ class DropStages:
             material, about={"n": data.n, "model": data.model.id})
 
     def prefetch_fit(self, data, **options) -> None:
-        """With a client, start `fit(data, **options)` on the cluster unless it is cached."""
+        """Start `fit(data, **options)` on the cluster or the local pool unless it is cached."""
         import annulus.match
 
-        if self.client is None:
-            return
         key = self._key("fit", {"data": data, "options": options})
-        if self.cache.folder is not None and (self.cache.folder / "fit" / f"{key}.json").is_file():
-            return
-        self.prefetch(("fit", key), annulus.match.fit_drop, data, **options)
+        if not self._stored("fit", key):
+            self.prefetch(("fit", key), annulus.match.fit_drop, data, **options)
+
+    def _stored(self, stage: str, key: str) -> bool:
+        return self.cache.folder is not None and \
+            (self.cache.folder / stage / f"{key}.json").is_file()
+
+    def diagnose(self, inp, speed_fps: float | None = None):
+        """annulus.diagnose.diagnose(inp, speed_fps=...), cached by its input; its candidate
+        fits on the local pool (`local_pool`)."""
+        from annulus.cache.diagnosis import restore, storable
+        from annulus.diagnose import select
+
+        key = self._key("diagnose", {"input": inp, "speed_fps": speed_fps}, DIAG_CODE)
+        if self.cache.enabled:
+            hit = self.cache.get("diagnose", key)
+            if hit is not None:
+                self._say("annulus-drop: diagnose reused from the cache")
+                return restore(hit, inp)
+        diag = self.take(("diagnose", key), select.diagnose, inp, speed_fps=speed_fps,
+                         pool=self.local_pool())
+        if self.cache.enabled:
+            self.cache.put("diagnose", key, storable(diag), {"n": inp.data.n})
+        return diag
+
+    def prefetch_diagnose(self, inp, speed_fps: float | None = None) -> None:
+        """With a client, start `diagnose(inp, speed_fps)` on the cluster unless it is cached
+        (locally it runs from here, its fits on the pool)."""
+        from annulus.diagnose import select
+
+        key = self._key("diagnose", {"input": inp, "speed_fps": speed_fps}, DIAG_CODE)
+        if self.client is not None and not self._stored("diagnose", key):
+            self.prefetch(("diagnose", key), select.diagnose, inp, speed_fps=speed_fps)
 
     def campaign(self, datas: list, **options):
         """annulus.match.fit_campaign(datas, **options), cached by the drops' data."""

@@ -68,10 +68,9 @@ def _speed(table, model) -> float:
 def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
                  cache_dir: Path | None | bool = True, stages=None) -> dict:
     """One drop from footage to report in `out`. Finished stages (each clip's tracking, the
-    fusion, the fit) are kept in `cache_dir` (True: out/.cache; None or False: no cache) and
-    reused when their inputs are unchanged (`annulus.cache`)."""
+    fusion, the fit, the diagnosis) are kept in `cache_dir` (True: out/.cache; None or
+    False: no cache) and reused when their inputs are unchanged (`annulus.cache`)."""
     from annulus.cache import DropStages
-    from annulus.diagnose import diagnose
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
     from annulus.fuse.fuse import write_outputs
@@ -95,15 +94,16 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     write_outputs(fd, out)
     data = DropData.from_track(fd.table, m.model)
     print(f"annulus-drop: {m.id}: fitting the 6-DOF to {data.n} fused samples", file=sys.stderr)
+    stages.prefetch_fit(data, profile=True)  # independent of the diagnosis: alongside it
+    V = _speed(fd.table, m.model)
+    print(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies", file=sys.stderr)
+    diag = stages.diagnose(from_fused(fd, m.model), speed_fps=V)
+    write_text(out / "diagnosis.json", _json(diag.to_json()))
     fit = stages.fit(data, profile=True)
     fj = fit.to_json()
     write_text(out / "fit.json", _json(fj))
     curves = bracket_curves(fit, data)
-    V = _speed(fd.table, m.model)
     resid = data.xi_deg - predict(data, fit.theta)
-    print(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies", file=sys.stderr)
-    diag = stages.take("diagnose", diagnose, from_fused(fd, m.model), speed_fps=V)
-    write_text(out / "diagnosis.json", _json(diag.to_json()))
     figs = [figures.alpha_vs_impact(curves, out / "alpha_vs_impact.png"),
             figures.alpha_beta(fd.table, out / "alpha_beta.png"),
             figures.residuals(data.t_s, resid, body_lines_hz(m.model, fit.p_rps, V),
@@ -132,7 +132,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     write_text(out / "report.md", "\n".join(lines))
     if rerun:
         write_recording(out / "drop.rrd", fd, curves, fit=fit, model=m.model,
-                        clips=stages.clip_folders)
+                        clips=stages.clip_folders, pool=stages.local_pool())
     return {"id": m.id, "model": m.model.id, "p_rps": fit.p_rps, "fit": fit, "data": data,
             "diagnosis": diag,
             "nominal_roll_rps": m.nominal_roll_rps, "folder": out, "stages": stages}
@@ -176,18 +176,22 @@ def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
 
 
 def write_recording(path: Path, fd, curves, fit=None, model=None,
-                    clips: dict[str, Path] | None = None) -> None:
+                    clips: dict[str, Path] | None = None, pool=None) -> None:
     """drop.rrd: each camera's frames with overlays (from `clips`, one per
     `recording.FRAME_EVERY_S` of film time), alpha_t/phase/roll per camera and fused, the
     fitted simulation's (with `fit` and `model`), and the 3-D replay of the drop in the
-    building (`annulus.viz.recording` lists the entities)."""
+    building (`annulus.viz.recording` lists the entities). With `pool` (an executor) the
+    clips' frames are read on it."""
     from annulus.viz import recording as rec_mod
 
+    frames = {p: (pool.submit(rec_mod.clip_frames, folder, fd.cameras[p].table).result
+                  if pool is not None else None)
+              for p, folder in (clips or {}).items() if p in fd.cameras}
     rec = rec_mod.new_recording("annulus-drop")
     rec_mod.save(rec, path, rec_mod.drop_blueprint(list(fd.cameras)))
-    for profile, folder in (clips or {}).items():
-        if profile in fd.cameras:
-            rec_mod.log_clip_frames(rec, profile, folder, fd.cameras[profile].table)
+    for profile, frames_of in frames.items():
+        rec_mod.log_clip_frames(rec, profile, clips[profile], fd.cameras[profile].table,
+                                frames=frames_of() if frames_of else None)
     for profile, ct in fd.cameras.items():
         rec_mod.log_track_series(rec, ct.table, profile)
     rec_mod.log_track_series(rec, fd.table, "fused")
@@ -254,7 +258,6 @@ def _start_on_cluster(ids: dict[str, Path], client, workers: int, cache_dir) -> 
     """Each drop's DropStages on the cluster, with every clip submitted, then each drop's fit
     and diagnosis as soon as its tracks are fused."""
     from annulus.cache import DropStages
-    from annulus.diagnose import diagnose
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
     from annulus.match import DropData
@@ -272,8 +275,8 @@ def _start_on_cluster(ids: dict[str, Path], client, workers: int, cache_dir) -> 
         except InputError:
             continue  # analyse_drop raises it again
         stages[mid].prefetch_fit(DropData.from_track(fd.table, m.model), profile=True)
-        stages[mid].prefetch("diagnose", diagnose, from_fused(fd, m.model),
-                             speed_fps=_speed(fd.table, m.model))
+        stages[mid].prefetch_diagnose(from_fused(fd, m.model),
+                                      speed_fps=_speed(fd.table, m.model))
     return stages
 
 

@@ -74,6 +74,14 @@ def _roll(th):
     return {"Clp": th["Clp"], "p_rps": th["p0_rps"]}
 
 
+def _cdyn2(th):
+    return {"cdyn2": th["cdyn2"]}
+
+
+def _cma2(th):
+    return {"cma2": th["cma2"]}
+
+
 def _pair(a, b, step, scale):
     return {"names": (a, b), "steps": {a: step, b: step}, "scales": {a: scale, b: scale}}
 
@@ -84,9 +92,9 @@ EXTENSIONS: dict[str, Extension] = {e.effect: e for e in [
     Extension("aero_trim", sim=_trim, **_pair("trim_x_deg", "trim_y_deg", 0.01, 0.3)),
     Extension("mass_asymmetry", sim=_mass, **_pair("mass_x_deg", "mass_y_deg", 0.005, 0.1)),
     Extension("nonlinear_damping", ("cdyn2",), {"cdyn2": 0.01}, {"cdyn2": 0.5},
-              sim=lambda th: {"cdyn2": th["cdyn2"]}),
+              sim=_cdyn2),
     Extension("nonlinear_static", ("cma2",), {"cma2": 0.002}, {"cma2": 0.1},
-              sim=lambda th: {"cma2": th["cma2"]}),
+              sim=_cma2),
     Extension("air_current", sim=_wind, **_pair("wind_x_fps", "wind_y_fps", 0.01, 0.5)),
     Extension("periodic_forcing", ("force_c", "force_s", "force_az_deg", "force_hz"),
               {"force_c": 1e-4, "force_s": 1e-4, "force_az_deg": 0.2, "force_hz": 1e-4},

@@ -35,6 +35,7 @@ from annulus.physics.sixdof import simulate
 BIC_MIN = 10.0
 HELD_MAX = 0.97
 EARLY = 0.6
+COSTLY = ("nutation", "periodic_forcing", "nonlinear_static", "nonlinear_damping")
 
 
 @dataclass(frozen=True)
@@ -147,30 +148,50 @@ def _start(inp, effect, base, roll) -> dict | None:
     return th
 
 
-def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None) -> Diagnosis:
-    """Diagnose one drop (see the module docstring)."""
+def _fit_extension(inp: DiagnosisInput, name: str, base: XiFit, roll) -> XiFit | None:
+    """One candidate's ξ fit (None: no start); a task of its own, run anywhere."""
+    ext = EXTENSIONS[name]
+    start = _start(inp, name, base, roll)
+    if start is None:
+        return None
+    f = fit_xi(inp, start, ext)
+    if f.chi2 > base.chi2 and ext.names:
+        # the baseline is a point of every extension (its parameters neutral): a
+        # special start that ends worse has found a local minimum
+        f = min(f, fit_xi(inp, base.theta, ext), key=lambda x: x.chi2)
+    return f
+
+
+def _submit(pool, fn, *args):
+    """pool.submit(fn, *args), or a thunk computing it here without a pool."""
+    if pool is None:
+        return lambda: fn(*args)
+    return pool.submit(fn, *args).result
+
+
+def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
+             pool=None) -> Diagnosis:
+    """Diagnose one drop (see the module docstring). With `pool` (a concurrent.futures
+    executor) the candidates' fits run on it; the result is the same."""
     d = inp.data
     th0 = start_values(d, inp.model.CLalpha, nutation=False)
     th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
-    none = EXTENSIONS["none"]
-    base = fit_xi(inp, th0, none)
+    base = fit_xi(inp, th0, EXTENSIONS["none"])
+    # the motion's candidates first, the costliest first (as measured on drop 16), so the
+    # pool works while the side channels are fitted here and no long fit comes last
+    xi = sorted((n for n, e in EXTENSIONS.items() if n != "none" and e.channel == "xi"),
+                key=lambda n: (n not in COSTLY, COSTLY.index(n) if n in COSTLY else 0))
+    todo = {n: _submit(pool, _fit_extension, inp, n, base, None) for n in xi}
     side = {"p": channels.roll_fit(inp, _distance(inp, base.theta)),
             "optics": channels.optics_fit(inp), "camera": channels.camera_check(inp)}
-    fits: dict[str, XiFit] = {}
     for name, ext in EXTENSIONS.items():
-        if name == "none" or ext.channel == "camera":
-            continue
-        if ext.channel != "xi" and side[ext.channel] is None:
-            continue
-        start = _start(inp, name, base, side["p"])
-        if start is None:
-            continue
-        f = fit_xi(inp, start, ext)
-        if f.chi2 > base.chi2 and ext.names:
-            # the baseline is a point of every extension (its parameters neutral): a
-            # special start that ends worse has found a local minimum
-            f = min(f, fit_xi(inp, base.theta, ext), key=lambda x: x.chi2)
-        fits[name] = f
+        if ext.channel not in ("xi", "camera") and side[ext.channel] is not None:
+            todo[name] = _submit(pool, _fit_extension, inp, name, base, side["p"])
+    fits: dict[str, XiFit] = {}
+    for name in EXTENSIONS:
+        f = todo[name]() if name in todo else None
+        if f is not None:
+            fits[name] = f
     best_xi = min([base, *fits.values()], key=lambda f: f.chi2)
     tau = best_xi.tau
     cands = []
@@ -196,14 +217,14 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None) -> Diagnosi
     named, ext_c, held = "none", None, {}
     if cands and cands[0].delta_bic >= BIC_MIN:
         c = cands[0]
-        held = _held_out(inp, base, c)
+        held = _held_out(inp, base, c, pool)
         if held["ratio"] < HELD_MAX:
             named, ext_c = c.effect, c
     return Diagnosis(named, base, ext_c, tuple(cands), floor, held, res,
                      _evidence(named, base, ext_c, cands, floor, held, res), inp)
 
 
-def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate) -> dict:
+def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate, pool=None) -> dict:
     ext = EXTENSIONS[c.effect]
     if ext.channel in ("p", "optics", "camera"):
         how = {"p": "roll rate fitted on the first 60% of the drop, predicting the rest",
@@ -217,12 +238,13 @@ def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate) -> dict:
     ratios, out = [], {}
     # both ways: fit the first 60% and predict the rest, fit the last 60% and predict the
     # start (an effect that grows with alpha_t shows late, one that decays shows early)
-    for way, fit_sel, test_sel in (
-            ("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
-            ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span)):
-        fs, ts = np.flatnonzero(fit_sel), np.flatnonzero(test_sel)
-        b_e = fit_xi(inp, base.theta, EXTENSIONS["none"], sel=fs)
-        e_e = fit_xi(inp, c.fit.theta, ext, sel=fs)
+    ways = [(way, np.flatnonzero(fit_sel), np.flatnonzero(test_sel)) for way, fit_sel, test_sel
+            in (("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
+                ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span))]
+    fits = [(_submit(pool, fit_xi, inp, base.theta, EXTENSIONS["none"], fs),
+             _submit(pool, fit_xi, inp, c.fit.theta, ext, fs)) for _, fs, _ in ways]
+    for (way, _, ts), (b_e, e_e) in zip(ways, fits):
+        b_e, e_e = b_e(), e_e()
         rb, re_ = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
         ratios.append(re_ / rb)
         out[f"{way}_ratio"] = re_ / rb

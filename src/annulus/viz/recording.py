@@ -95,21 +95,34 @@ def log_frame(rec: rr.RecordingStream, profile: str, t_s: float, jpeg: bytes,
 
 def log_clip_frames(rec: rr.RecordingStream, profile: str, clip: str | Path,
                     table: pd.DataFrame, every_s: float = FRAME_EVERY_S,
-                    max_width: int = FRAME_WIDTH_PX, quality: int = FRAME_QUALITY) -> int:
+                    max_width: int = FRAME_WIDTH_PX, quality: int = FRAME_QUALITY,
+                    frames: list | None = None) -> int:
     """A clip's frames, one per `every_s` of film time (every 5th at 100 fps, every 20th at
     400 fps), as JPEG at most `max_width` wide, with the track's overlays where the frame's
-    status is ok or partial. Returns the number of frames logged."""
+    status is ok or partial (`frames`: `clip_frames`' result, if made already). Returns the
+    number of frames logged."""
+    if frames is None:
+        frames = clip_frames(clip, table, every_s, max_width, quality)
+    for t_s, jpeg, row, scale in frames:
+        log_frame(rec, profile, t_s, jpeg, row, scale)
+    return len(frames)
+
+
+def clip_frames(clip: str | Path, table: pd.DataFrame, every_s: float = FRAME_EVERY_S,
+                max_width: int = FRAME_WIDTH_PX, quality: int = FRAME_QUALITY) -> list:
+    """What `log_clip_frames` logs, as (t_s, JPEG, overlay row or None, scale) per frame:
+    the decoding, apart from the recording, can run in another process."""
     from annulus.footage.frames import FrameSource
 
     tab = table.dropna(subset=["t_s"]).sort_values("frame")
     if tab.empty:
-        return 0
+        return []
     frames = tab.frame.to_numpy()
     dt = np.median(np.diff(tab.t_s.to_numpy())) if len(tab) > 1 else every_s
     step = max(1, int(round(every_s / dt))) if np.isfinite(dt) and dt > 0 else 1
     wanted = {int(f) for f in frames[::step]}
     rows = {int(r["frame"]): r for r in tab.to_dict("records") if int(r["frame"]) in wanted}
-    n = 0
+    out = []
     for fr in FrameSource(clip).iter_numbers(wanted):
         row = rows.get(fr.number)
         if row is None or fr.image is None:
@@ -117,9 +130,8 @@ def log_clip_frames(rec: rr.RecordingStream, profile: str, clip: str | Path,
         scale = min(1.0, max_width / fr.image.shape[1])
         jpeg = encode_frame(fr.image, quality=quality, max_width=max_width)
         good = row.get("status") in ("ok", "partial")
-        log_frame(rec, profile, row["t_s"], jpeg, row if good else None, scale)
-        n += 1
-    return n
+        out.append((row["t_s"], jpeg, row if good else None, scale))
+    return out
 
 
 def log_series(rec: rr.RecordingStream, entity: str, t_s: np.ndarray, values: np.ndarray
