@@ -85,7 +85,8 @@ def counted(monkeypatch):
     from annulus.cache import DropStages
 
     calls = {"track": [], "fit": 0, "diagnose": 0}
-    track, fit = annulus.track.run.track_clip, annulus.match.fit_drop
+    # every clip's tracking starts with its plan (in this process, on either path)
+    track, fit = annulus.track.run.plan_clip, annulus.match.fit_drop
     diagnose = annulus.diagnose.select.diagnose
 
     def count_track(path, spec, *a, **kw):
@@ -100,7 +101,7 @@ def counted(monkeypatch):
         calls["diagnose"] += 1
         return diagnose(*a, **kw)
 
-    monkeypatch.setattr(annulus.track.run, "track_clip", count_track)
+    monkeypatch.setattr(annulus.track.run, "plan_clip", count_track)
     monkeypatch.setattr(annulus.match, "fit_drop", count_fit)
     monkeypatch.setattr(annulus.diagnose.select, "diagnose", count_diagnose)
     monkeypatch.setattr(DropStages, "local_pool", lambda self: None)
@@ -144,7 +145,7 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
                                                   monkeypatch):
     """From first_run's tracks, the fit and the diagnosis on the local worker pool (as with
     --workers 2) and in this process (as with one): the same files as first_run's, byte for
-    byte. (Tracking itself splits clips by the worker count: its own cache key.)"""
+    byte."""
     from annulus.cache import DropStages
     from annulus.cli.drop import _json, _speed
     from annulus.diagnose.inputs import from_fused
@@ -243,3 +244,15 @@ def test_dask_cluster_run_is_the_local_run(first_run, short_drop, tmp_path, caps
                  "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("annulus-drop: error: --scheduler: cannot connect"), err
+
+
+def test_one_worker_gives_the_files_of_two(first_run, short_drop, tmp_path):
+    """--workers 1 (every clip read in this process, run after run of frames) and the
+    default two (every clip's runs queued on the pool at once): the same files, byte for
+    byte."""
+    res = tmp_path / "res"
+    assert main([str(short_drop / "manifest.toml"), "--out", str(res), "--workers", "1",
+                 "--no-cache"]) == 0
+    for f in ("fused.csv", "fit.json", "diagnosis.json", "tracks/mitchel10.csv",
+              "tracks/milliken6.csv"):
+        assert (res / f).read_bytes() == (first_run / f).read_bytes(), f

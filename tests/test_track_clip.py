@@ -16,7 +16,7 @@ from annulus.footage.sidecar import read_sidecar
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
 from annulus.track.accuracy import compare
-from annulus.track.run import COLUMNS, STATUSES, track_clip
+from annulus.track.run import CHUNK, COLUMNS, STATUSES, track_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -141,3 +141,14 @@ def test_bad_input_is_one_line_exit_2(random_clip, tmp_path, capsys, args, msg):
 def test_far_range_accuracy_with_every_defect_at_its_largest(far_clip, cam, limit):
     out, d = far_clip
     _check(out, d, cam, limit)
+
+
+def test_results_do_not_depend_on_the_workers(random_clip):
+    """Each run of CHUNK frames starts from no prior on any number of workers, so one worker
+    and two give the same table, value for value."""
+    out, d = random_clip
+    clip = out / "clips" / "milliken6"
+    one, _ = track_clip(clip, read_sidecar(clip), d.model, workers=1, progress=False)
+    two, _ = track_clip(clip, read_sidecar(clip), d.model, workers=2, progress=False)
+    assert len(one.table) > CHUNK   # the clip spans more than one run
+    pd.testing.assert_frame_equal(one.table, two.table, check_exact=True)

@@ -2,9 +2,9 @@
 
 The unit of tracking work is the one the local processes run (`annulus.track.run`): each
 clip is planned on a worker (`plan_clip`: read up to its first readable frame), its frame
-ranges are measured as separate tasks (`_run_job` of a `_Job`, 4 x --workers of them per
-clip, the same split a local run makes, so the results are the same), and one more task puts
-them together (`track_plan`). Every clip of every drop is planned before any is waited for,
+ranges are measured as separate tasks (`_run_job` of a `_Job`, one per `CHUNK` frames, the
+split a local run makes, so the results are the same), and one more task puts them together
+(`track_plan`). Every clip of every drop is planned before any is waited for,
 so a campaign keeps all the cluster's workers busy; fits and diagnoses are submitted as soon
 as each drop's tracks are fused.
 
@@ -44,7 +44,8 @@ def submit_plan(client, folder: str | Path, spec, workers: int):
     """The future of the clip's ClipPlan (`annulus.track.run.plan_clip`)."""
     import annulus.track.run as track_run
 
-    return client.submit(track_run.plan_clip, str(folder), spec, workers, pure=False)
+    # always split (any workers > 1 does): the cluster measures the runs of frames in parallel
+    return client.submit(track_run.plan_clip, str(folder), spec, max(workers, 2), pure=False)
 
 
 def submit_rest(client, plans: dict, specs: dict, model) -> dict:

@@ -53,8 +53,8 @@ class DropStages:
         Progress and cache messages on stderr.
     client : distributed.Client or None
         Run the stages on this Dask cluster (`annulus.cluster`); results come back here and
-        are cached here. `workers` still sets how each clip is split (4 x workers frame
-        ranges), so the results are those of a local run with as many workers.
+        are cached here. Each clip is split into fixed runs of frames
+        (`annulus.track.run.CHUNK`), so the results are those of a local run.
     pool : bool or None
         Run the fit and the diagnosis's fits on the local worker pool (workers > 1, no
         client): None when this process already started it for tracking (a fresh pool's
@@ -116,32 +116,44 @@ class DropStages:
             self._say(f"annulus-drop: {folder}: not hashed ({e}); tracking uncached")
             return None
         return key_of({"stage": "track", "code": code_digest(TRACK_CODE), "clip": digest,
-                       "spec": spec, "model": model, "workers": self.workers})
+                       "spec": spec, "model": model})
 
     def submit_tracks(self, manifest_path: str | Path) -> None:
-        """With a client, start planning every clip of the manifest that is not cached
-        (`annulus.cluster`); `start_tracks` then submits their frame ranges. Clips that
+        """Start every clip of the manifest that is not cached: with a client, its planning
+        (`annulus.cluster`; `start_tracks` then submits their frame ranges); else, with
+        workers > 1, its plan here and its frame ranges on the local pool. Clips that
         cannot be read are left to `fuse`, which notes why."""
         from annulus.cluster import submit_plan
         from annulus.footage.manifest import read_manifest
         from annulus.footage.sidecar import read_sidecar
 
-        if self.client is None:
+        if self.client is None and self.workers <= 1:
             return
         m = read_manifest(manifest_path, check_clips=False)
         for folder in m.clip_dirs().values():
-            if not folder.is_dir():
+            if not folder.is_dir() or ("track", str(folder)) in self.pending:
                 continue
             try:
                 spec = read_sidecar(folder)
             except InputError:
                 continue
             key = self._track_key(folder, spec, m.model)
-            if key is not None and self.cache.folder is not None and \
-                    (self.cache.folder / "track" / f"{key}.json").is_file():
+            if key is not None and self._stored("track", key):
                 continue
-            self._plans[str(folder)] = (submit_plan(self.client, folder, spec, self.workers),
-                                        spec, m.model, key)
+            if self.client is not None:
+                self._plans[str(folder)] = (submit_plan(self.client, folder, spec,
+                                                        self.workers), spec, m.model, key)
+                continue
+            # locally: plan here (a frame or two), every clip's runs of frames queued on
+            # the pool at once, so it is not idle between clips
+            try:
+                plan = track_run.plan_clip(folder, spec, self.workers)
+            except InputError:
+                continue   # `track` meets it again and `fuse` notes it
+            pool = track_run.worker_pool(self.workers)
+            _STARTED.add(self.workers)
+            futs = [pool.submit(track_run._run_job, job) for job in plan.jobs]
+            self.pending[("track", str(folder))] = ((plan, futs), key)
 
     def start_tracks(self) -> None:
         """Submit the frame ranges of every clip `submit_tracks` planned."""
@@ -164,7 +176,11 @@ class DropStages:
         started = self.pending.pop(("track", str(folder)), None)
         if started is not None:
             fut, key = started
-            ct = fut.result()
+            if isinstance(fut, tuple):   # planned here, its runs on the local pool
+                plan, futs = fut
+                ct = track_run.track_plan(plan, spec, model, *(f.result() for f in futs))
+            else:
+                ct = fut.result()
             if key is not None:
                 self.cache.put("track", key, ct, {"clip": str(folder), "profile": spec.profile})
             return ct, key
@@ -196,6 +212,8 @@ class DropStages:
         memo = (str(manifest_path), paper_from_s)
         if memo in self._fused:
             return self._fused[memo]
+        if self.client is None:
+            self.submit_tracks(manifest_path)
         m = read_manifest(manifest_path, check_clips=False)
         tracks, notes, missing, inputs = {}, [], [], []
         for rel, folder in m.clip_dirs().items():

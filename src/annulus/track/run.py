@@ -126,11 +126,16 @@ def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: Ca
     return marks.find_lamp(lit, guess, picture=cols)
 
 
+CHUNK = 64  # frames a reader task measures in order, the first without a prior: fixed, so
+#            a clip's results are the same on any number of workers (or a cluster)
+
+
 def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
               progress: bool = False) -> ClipPlan:
     """The clip read up to its first readable frame (the release lamp's pixel, the gate-weave
-    reference), the rest as 4 x `workers` frame ranges; a video, a short clip or one worker
-    is read whole here (no jobs left)."""
+    reference and, when the model is not yet in it, the background), the rest as runs of
+    `CHUNK` frames, each measured in order from no prior; a video or one worker is read
+    whole here, run by run the same way (no jobs left)."""
     src = FrameSource(path, _scan_shape(spec))
     numbers = list(src.numbers)
     cam = Camera.from_spec(spec)
@@ -167,7 +172,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         row, _, jp = _measure(fr, job0, None)
         rows.append(row)
         jpegs.append(jp)
-    row0, prior, jpeg0 = _measure(first, job0, None)
+    row0, _, jpeg0 = _measure(first, job0, None)
     rows.append(row0)
     jpegs.append(jpeg0)
     if ref is not None and spec.kind != "side" and row0["status2d"] == "no_model":
@@ -176,8 +181,11 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         ref = with_background(ref, first.image, lamp_xy)
         job0 = replace(job0, ref=ref)
     rest = numbers[len(head) + 1:]
-    if src.video or workers <= 1 or len(rest) < 4 * workers:
+    if src.video or workers <= 1:
+        prior = None
         for i, fr in enumerate(it):
+            if i % CHUNK == 0:
+                prior = None
             row, prior, jp = _measure(fr, job0, prior)
             rows.append(row)
             jpegs.append(jp)
@@ -186,9 +194,8 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
                       end="", file=sys.stderr)
         jobs = ()
     else:
-        chunks = np.array_split(np.asarray(rest), workers * 4)
-        jobs = tuple(_Job(str(path), tuple(int(x) for x in c), spec, job0.lamp_xy, jpeg, ref)
-                     for c in chunks if len(c))
+        jobs = tuple(replace(job0, numbers=tuple(int(x) for x in rest[i:i + CHUNK]))
+                     for i in range(0, len(rest), CHUNK))
     return ClipPlan(str(path), len(numbers), tuple(rows), tuple(jpegs), jobs)
 
 
