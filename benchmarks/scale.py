@@ -5,7 +5,8 @@
 Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulus-scale first
 (if missing). Prints, with the targets beside:
 
-- tracking frames/s against decode-only frames/s on the same clip (one process each);
+- tracking frames/s against decode-only frames/s on the same clip (one process each, and
+  tracking on the 2-worker pool against the same one-process decode);
 - tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
   (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them), timed after
   the cluster is up and each worker warmed (`annulus.track.measure.warm_up`); the start-up
@@ -174,6 +175,15 @@ def main() -> None:
     trk = time.perf_counter() - t
     rows.append((f"tracking / decode frames/s ({clip.name}, {n} frames, 1 process)",
                  f"{n / trk:.1f} / {n / dec:.1f} = {dec / trk:.2f}x", ">= 0.8x"))
+    from annulus.track.run import worker_pool
+
+    list(worker_pool(2).map(abs, range(2)))   # started and warmed once, as annulus-drop does
+    t = time.perf_counter()
+    raw, _ = read_clip(clip, clips[clip], workers=2, progress=False)
+    analyse_clip(raw, clips[clip], m.model)
+    trk2 = time.perf_counter() - t
+    rows.append(("  the same on the 2-worker pool / decode in 1 process",
+                 f"{n / trk2:.1f} / {n / dec:.1f} = {dec / trk2:.2f}x", ">= 0.8x"))
 
     # 2. a whole drop's clips on 2 workers against 1, after each cluster's start-up
     up_one, t_one = _track_on_cluster(clips, m.model, 1)

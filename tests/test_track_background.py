@@ -84,3 +84,28 @@ def test_background_follows_the_weave():
     bil = ((1 - fx) * (1 - fy) * empty[i, j] + fx * (1 - fy) * empty[i, j + 1]
            + (1 - fx) * fy * empty[i + 1, j] + fx * fy * empty[i + 1, j + 1])
     assert abs(roi[23, 17] - bil) < 0.05
+
+
+def test_empty_frame_is_no_model_at_a_glance_and_a_small_base_is_not():
+    """Against the reduced background a frame with only weave, flicker, grain and a speck
+    is no_model; the smallest base WORLD.md allows (30 px across) is still found."""
+    from annulus.track.locate import has_new_bright, reduce_picture
+
+    rng = np.random.default_rng(3)
+    bg = art.floor_texture(seed=5)
+    empty = art.quantize(art.film_margin(art.all_defects(bg * art.EXPOSURE_DN, 1)), 8)
+    small_empty = reduce_picture(empty.astype(np.float32))
+    shifted = np.roll(bg, (1, 1), axis=(0, 1)) * art.EXPOSURE_DN   # a 1.4-px weave
+    frame = art.all_defects(shifted, 2, gain=1.03, specks=[(500.0, 300.0, 4.0, 240.0)],
+                            scratch_x=600.0)
+    frame = art.quantize(art.film_margin(frame), 8).astype(np.float32)
+    assert not has_new_bright(reduce_picture(frame), small_empty)   # the search is skipped
+    assert measure_frame(frame, empty=small_empty).status == "no_model"
+    sc = art.tilted_base(rng.uniform(300, 700), rng.uniform(200, 500), 30.0, 10.0, 40.0,
+                         light_peak_dn=150.0)
+    img = art.draw_base(sc, background=np.roll(bg, (1, 1), axis=(0, 1)))
+    img = art.quantize(art.film_margin(art.all_defects(img, 4)), 8).astype(np.float32)
+    assert has_new_bright(reduce_picture(img), small_empty)
+    m = measure_frame(img, empty=small_empty)
+    assert m.status in ("ok", "no_light")
+    assert abs(m.cx_px - sc.outer.cx) < 0.2 and abs(m.cy_px - sc.outer.cy) < 0.2

@@ -111,3 +111,24 @@ def test_calibrated_sigmas_follow_the_series_scatter(scale):
     assert np.mean(np.abs(ratio - 1) < 0.25) > 0.9
     clean = calibrate_sigma(frames, axes(tilt), stated)
     assert np.median(clean / stated) < 0.1
+
+
+def test_smoothed_sigmas_at_the_ends_of_a_run():
+    """smooth_axes' sigmas against the scatter of its own output over many noise draws:
+    within 4 % at every position, the ends (one cubic evaluated off its window's centre,
+    about twice the middle's) included."""
+    from annulus.track.geometry import smooth_axes
+
+    rng = np.random.default_rng(11)
+    n, s = 40, 1e-3
+    t = np.arange(n) / 100.0
+    out = []
+    for _ in range(3000):
+        z = s * rng.normal(size=(n, 2))
+        v = np.column_stack([z, -np.ones(n)])
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        sm, sig = smooth_axes(t, v, np.full(n, s), 0.15)
+        out.append(sm[:, 0])
+    got = np.std(out, axis=0)
+    assert np.all(np.abs(got / sig - 1) < 0.04)
+    assert sig[0] > 1.9 * sig[n // 2]

@@ -23,7 +23,7 @@ import numpy as np
 from annulus.track.ellipse import Ellipse, EllipseFit, fit_edge, median
 from annulus.track.fiducial import Fiducial, coarse_param, measure_fiducial
 from annulus.track.light import Light, edge_step, measure_light
-from annulus.track.locate import Location, locate
+from annulus.track.locate import Location, has_new_bright, locate, reduce_picture
 
 log = logging.getLogger(__name__)
 
@@ -315,7 +315,8 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
 
 
 def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
-                  prior: FrameMeasurement | None = None, background=None) -> FrameMeasurement:
+                  prior: FrameMeasurement | None = None, background=None,
+                  empty: np.ndarray | None = None) -> FrameMeasurement:
     """Measure the base, light and fiducial in one frame; never raises.
 
     Parameters
@@ -328,6 +329,8 @@ def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
     background : callable giving the background behind the base over a box of this frame
         as (array, x0, y0) or None (`annulus.track.weave.background_roi`); the outer edge's
         fit then knows the floor's pattern and the net's mesh lines beside it.
+    empty : the background reduced as `locate.reduce_picture` reduces a frame; a frame
+        with nothing new and bright against it is "no_model" without the search.
 
     Returns
     -------
@@ -336,13 +339,13 @@ def measure_frame(image: np.ndarray | None, picture_columns=(24, 1024),
         error's text in `error` (and a logged warning), so a clip's loop never stops.
     """
     try:
-        return _measure(image, picture_columns, prior, background)
+        return _measure(image, picture_columns, prior, background, empty)
     except Exception as exc:  # noqa: BLE001 - a frame's failure is a status, not a crash
         log.warning("measure_frame failed: %r", exc)
         return FrameMeasurement("no_model", error=repr(exc))
 
 
-def _measure(image, picture_columns, prior, background=None) -> FrameMeasurement:
+def _measure(image, picture_columns, prior, background=None, empty=None) -> FrameMeasurement:
     g = _as_grey(image)
     if g is None:
         return FrameMeasurement("damaged")
@@ -363,7 +366,10 @@ def _measure(image, picture_columns, prior, background=None) -> FrameMeasurement
         if not fo or not fi:
             fo = fi = None
     if fo is None:
-        loc = locate(img, (c0, c1), dn_scale)
+        small = reduce_picture(img, (c0, c1), dn_scale)
+        if empty is not None and not has_new_bright(small, empty):
+            return FrameMeasurement("no_model")
+        loc = locate(img, (c0, c1), dn_scale, small)
         if not loc:
             return FrameMeasurement("no_model")
         fo, fi, fid = _fit_base(img, loc.outer, loc.inner, window, dn_scale,

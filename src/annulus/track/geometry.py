@@ -193,8 +193,22 @@ def smooth_axes(t: np.ndarray, n: np.ndarray, sig: np.ndarray, window_s: float
         for j in range(3):
             n[run, j] = savgol_filter(n[run, j], w, 3, mode="interp")
         n[run] /= np.linalg.norm(n[run], axis=1, keepdims=True)
-        sig[run] *= math.sqrt(np.sum(savgol_coeffs(w, 3) ** 2))
+        sig[run] *= _savgol_gains(len(run), w)
     return n, sig
+
+
+def _savgol_gains(n: int, w: int) -> np.ndarray:
+    """White-noise gain at each of n samples of a cubic Savitzky-Golay filter of window w
+    (mode "interp"): sqrt of the hat matrix's diagonal, which at the first and last w // 2
+    samples (one cubic fitted to the end window, evaluated off its centre) is up to twice
+    the centre's."""
+    g = np.full(n, math.sqrt(np.sum(savgol_coeffs(w, 3) ** 2)))
+    x = np.arange(w) - (w - 1) / 2.0
+    X = np.vander(x / max(w / 2.0, 1.0), 4, increasing=True)
+    h = np.sqrt(np.einsum("ij,ji->i", X, np.linalg.pinv(X)))
+    half = w // 2
+    g[:half], g[n - half:] = h[:half], h[w - half:]
+    return g
 
 
 # fourth difference: white noise of sigma s gives s; the body's fastest motion (nutation,

@@ -60,6 +60,21 @@ def reduce_picture(image: np.ndarray, picture_columns=(24, 1024), dn_scale: floa
     return small
 
 
+NEW_DN = 50.0      # the white annulus stands >= 70 DN above the floor or a mesh line
+NEW_MIN_PX = 30    # reduced pixels: a 30-px base's annulus covers about 120, a speck 12
+
+
+def has_new_bright(small: np.ndarray, empty: np.ndarray) -> bool:
+    """Whether the reduced picture has something bright the reduced picture without the
+    model (`empty`, the same scan's background) has not: NEW_MIN_PX pixels NEW_DN brighter.
+    Weave, flicker, grain, a scratch and the dark release lamp stay below it; a base of any
+    size WORLD.md allows is well above it."""
+    if small.shape != empty.shape:
+        return True
+    d = small.astype(np.int16) - empty.astype(np.int16)
+    return int(np.count_nonzero(d > NEW_DN)) >= NEW_MIN_PX
+
+
 def _to_full(x: float, y: float, c0: int, f: int = FACTOR, r0: int = 0):
     """Reduced-image pixel centre to full-image pixel coordinates."""
     return f * x + 0.5 * (f - 1) + c0, f * y + 0.5 * (f - 1) + r0

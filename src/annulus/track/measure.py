@@ -61,7 +61,7 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
         if prior is None:
-            m = measure_frame(image, picture_columns, None)
+            m = measure_frame(image, picture_columns, None, empty=ref.get("background_small"))
         near = prior if prior is not None else (m if m.outer is not None else None)
         if near is not None:
             shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
@@ -72,7 +72,9 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
         m = measure_frame(image, picture_columns, prior)
     cols = measurement_columns(m)
     cols.update(weave_dx_px=math.nan, weave_dy_px=math.nan, weave_deg=math.nan)
-    if ref is not None and shift is None:
+    if ref is not None and shift is None and (m.outer is not None or m.inner is not None
+                                              or m.has_light):
+        # (nothing measured, nothing to carry back: no weave for an empty frame)
         shift = register(image, ref, _avoid(lamp_xy, m))
     if shift is not None:
         cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift

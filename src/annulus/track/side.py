@@ -61,6 +61,15 @@ def _poly2(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
     return np.column_stack(cols)
 
 
+def least_squares(A: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least squares by the normal equations (a few well-scaled columns: coordinates scaled
+    to <= 1), by SVD where they are singular."""
+    try:
+        return np.linalg.solve(A.T @ A, A.T @ y)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, y, rcond=None)[0]
+
+
 def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):
     """Least squares with k-sigma rejection; returns (coefficients, residual sigma)."""
     keep = np.ones(len(y), bool)
@@ -68,7 +77,7 @@ def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):
     for _ in range(iters):
         if keep.sum() < A.shape[1] + 2:
             break
-        c, *_ = np.linalg.lstsq(A[keep], y[keep], rcond=None)
+        c = least_squares(A[keep], y[keep])
         r = y - A @ c
         s = 1.4826 * float(np.median(np.abs(r[keep]))) + 1e-6
         keep = np.abs(r) < k * s
@@ -95,7 +104,9 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
     None for a black or white (splice) frame."""
     h, w = pic.shape
     hb, wb = h // BLOCK_PX, w // BLOCK_PX
-    blocks = pic[:hb * BLOCK_PX, :wb * BLOCK_PX].reshape(hb, BLOCK_PX, wb, BLOCK_PX).mean((1, 3))
+    # block means (area interpolation by a whole factor is exactly that)
+    blocks = cv2.resize(np.ascontiguousarray(pic[:hb * BLOCK_PX, :wb * BLOCK_PX], np.float32),
+                        (wb, hb), interpolation=cv2.INTER_AREA).astype(np.float64)
     med = float(np.median(blocks))
     if not 30.0 < med < 250.0:
         return None

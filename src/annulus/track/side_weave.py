@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from annulus.track.side import least_squares
+
 DOWN = 4
 SMOOTH_PX = 1.0
 
@@ -100,12 +102,13 @@ def register(img: np.ndarray, ref: WallReference,
             bad = np.convolve(np.abs(col - np.median(col)) > 4 * s, np.ones(3), "same") > 0
             ok &= ~bad[None, :]
         rs = r[ok]
-        s = 1.4826 * float(np.median(np.abs(rs - np.median(rs)))) + 1e-9
-        use = ok & (np.abs(r - np.median(rs)) < 4 * s)
+        m = float(np.median(rs))
+        s = 1.4826 * float(np.median(np.abs(rs - m))) + 1e-9
+        use = ok & (np.abs(r - m) < 4 * s)
         A = np.column_stack([ref.gx[use], ref.gy[use], jth[use], np.ones(use.sum())])
         if len(A) < 100:
             return None
-        sol, *_ = np.linalg.lstsq(A, -r[use], rcond=None)
+        sol = least_squares(A, -r[use])
         p += sol[:3]
         if abs(sol[0]) + abs(sol[1]) < 1e-3:
             break

@@ -35,7 +35,8 @@ def reference(image: np.ndarray, picture_columns: tuple[int, int],
     # patches with nothing to lock on to are left out once, here
     pats = {k: p for k, p in pats.items() if p.std() >= MIN_STD}
     return {"patches": pats, "window": cv2.createHanningWindow((PATCH, PATCH), cv2.CV_32F),
-            "pp": (float(principal_point[0]), float(principal_point[1]))}
+            "pp": (float(principal_point[0]), float(principal_point[1])),
+            "columns": (int(picture_columns[0]), int(picture_columns[1]))}
 
 
 def _clear(x0: int, y0: int, avoid) -> bool:
@@ -91,8 +92,9 @@ def unweave(u: float, v: float, shift: tuple[float, float, float],
 
 def with_background(ref: dict, image: np.ndarray, lamp_xy=None) -> dict:
     """The reference with `image` (a frame without the model) kept as the background the
-    top cameras see behind the base: floor texture and the net's mesh lines. The release
-    lamp's spot (lit there, dark later) is filled from its surroundings."""
+    top cameras see behind the base: floor texture and the net's mesh lines (and reduced,
+    as `locate` reduces frames, to tell an empty frame at a glance). The release lamp's spot
+    (lit there, dark later) is filled from its surroundings."""
     bg = np.array(image, np.float32)
     if lamp_xy is not None and np.isfinite(lamp_xy).all():
         x, y = int(round(lamp_xy[0])), int(round(lamp_xy[1]))
@@ -101,7 +103,10 @@ def with_background(ref: dict, image: np.ndarray, lamp_xy=None) -> dict:
         ring = bg[max(y - 14, 0):y + 15, max(x - 14, 0):x + 15]
         if u1 > u0 and v1 > v0 and ring.size:
             bg[v0:v1, u0:u1] = np.median(ring)
-    return {**ref, "background": bg}
+    from annulus.track.locate import reduce_picture
+
+    return {**ref, "background": bg,
+            "background_small": reduce_picture(bg, ref.get("columns", (24, bg.shape[1])))}
 
 
 def background_roi(ref: dict | None, shift, box) -> tuple[np.ndarray, int, int] | None:
