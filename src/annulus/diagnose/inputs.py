@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy.ndimage import median_filter
 
+from annulus.fuse.axes import GOOD
 from annulus.match.forward import DropData
 from annulus.world.registry import Model
 from annulus.world.registry import model as lookup_model
@@ -102,6 +103,8 @@ def light_share(tables: dict[str, pd.DataFrame], t: np.ndarray) -> np.ndarray | 
                      if all(k in tab for k in c)), None)
         if cols is None or "t_s" not in tab:
             continue
+        if "status" in tab:   # the frames fusion uses (fuse.axes.GOOD)
+            tab = tab[tab.status.isin(GOOD)]
         x = tab[["t_s", *cols]].to_numpy(float)
         x = x[np.all(np.isfinite(x), axis=1) & (x[:, 1] > 0) & (x[:, 2] > 0)]
         if len(x) < 20:

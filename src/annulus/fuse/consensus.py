@@ -152,7 +152,10 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
     is v_a + v_b, solved for v >= 0 by least squares over all pairs).
 
     The stated sigmas describe frame-to-frame noise; slowly varying errors (the view's
-    geometry, blur at long range) show only against the other cameras. Returns sigma (n,)."""
+    geometry, blur at long range) show only against the other cameras. Where a camera has
+    no partner (a block it sees alone), its sigma takes the median of the factors its
+    blocks with partners gave: its slow error is taken to persist where nothing can check
+    it. Returns sigma (n,)."""
     from scipy.optimize import nnls
 
     cams = list(values)
@@ -160,6 +163,8 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
     if len(cams) < 2:
         return out
     blk = np.floor((t - t[0]) / block_s).astype(int)
+    factors: dict[str, list[float]] = {c: [] for c in cams}
+    alone = []
     for k in np.unique(blk):
         sel = blk == k
         rows, rhs = [], []
@@ -174,6 +179,7 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
                 rows.append(r)
                 rhs.append(float(np.mean(d[ok] ** 2)))  # per component
         if not rows:
+            alone.append(sel)
             continue
         M, b = np.array(rows), np.array(rhs)
         seen = M.any(axis=0)
@@ -191,8 +197,15 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
                 var[j] += bb * s2[j] / tot if tot > 0 else bb / 2
         for i, c in enumerate(cams):
             st = sigmas[c][sel]
-            extra = max(var[i] - _mean_finite(st ** 2), 0.0)
+            m2 = _mean_finite(st ** 2)
+            extra = max(var[i] - m2, 0.0)
             out[c][sel] = np.sqrt(st ** 2 + extra)
+            if M[:, i].any() and m2 > 0:
+                factors[c].append(math.sqrt((m2 + extra) / m2))
+    for sel in alone:
+        for c in cams:
+            if factors[c]:
+                out[c][sel] = sigmas[c][sel] * float(np.median(factors[c]))
     return out
 
 

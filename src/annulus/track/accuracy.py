@@ -35,6 +35,12 @@ def compare(track: pd.DataFrame, truth: pd.DataFrame, t_min: float = 2.0) -> dic
     out["alpha_ellipse_rms_deg"] = _rms(d.alpha_ellipse_deg - d.alpha_t_deg_true)
     out["alpha_max_err_deg"] = float(np.nanmax(np.abs(d.alpha_t_deg - d.alpha_t_deg_true))) \
         if len(d) else float("nan")
+    # how honest the sigmas are: RMS of the errors over the stated sigmas (1 if honest)
+    out["alpha_z_rms"] = _rms((d.alpha_t_deg - d.alpha_t_deg_true) / d.sigma_alpha_deg)
+    out["alpha_light_z_rms"] = _rms((d.alpha_light_deg - d.alpha_t_deg_true)
+                                    / d.sigma_light_deg)
+    out["alpha_ellipse_z_rms"] = _rms((d.alpha_ellipse_deg - d.alpha_t_deg_true)
+                                      / d.sigma_ellipse_deg)
     big = d.alpha_t_deg_true >= 3.0
     out["phase_rms_deg"] = _rms(_wrap((d.phase_deg - d.phase_deg_true)[big].to_numpy()))
     out["range_rms_pct"] = _rms(100 * (d.range_ft / d.range_ft_true - 1))

@@ -261,9 +261,15 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
     frames = att.frame.to_numpy() if "frame" in att else np.arange(len(att))
     n_l = att[["nl_x", "nl_y", "nl_z"]].to_numpy()
     n_e = att[["ne_x", "ne_y", "ne_z"]].to_numpy()
-    # the per-frame sigmas, scaled to the series' own scatter, go on to fusion as well
-    att = att.assign(sig_nl_rad=calibrate_sigma(frames, n_l, att.sig_nl_rad.to_numpy()),
-                     sig_ne_rad=calibrate_sigma(frames, n_e, att.sig_ne_rad.to_numpy()))
+    # the per-frame sigmas, scaled to the series' own scatter, go on to fusion as well; a
+    # base cut by the picture's edge scatters otherwise than a whole one: each on its own
+    groups = att.status.to_numpy() if "status" in att else np.zeros(len(att))
+    sl0, se0 = att.sig_nl_rad.to_numpy(float).copy(), att.sig_ne_rad.to_numpy(float).copy()
+    for g in np.unique(groups):
+        sel = groups == g
+        sl0[sel] = calibrate_sigma(frames[sel], n_l[sel], sl0[sel])
+        se0[sel] = calibrate_sigma(frames[sel], n_e[sel], se0[sel])
+    att = att.assign(sig_nl_rad=sl0, sig_ne_rad=se0)
     nl, sl = smooth_axes(t_all, n_l, att.sig_nl_rad.to_numpy(), smooth_s)
     ne, se = smooth_axes(t_all, n_e, att.sig_ne_rad.to_numpy(), smooth_s)
     wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
