@@ -24,9 +24,9 @@ CASES = {
     "air_current": ({"speed_fps": 2.0, "az_deg": 200.0}, "speed_fps", 2.0),
 }
 # measured (benchmarks/diagnosis_rendered.py): none 0.82, aero_trim 0.85, air_current 1.03,
-# light_offset 1.45 -- its excess lies in the first second, where one camera alone sees the
-# model (2.0-3.1 s: residual about twice the fused sigma; 0.90 from 0.3 s on); the
-# measurement-level benchmark gives <= 1.17
+# light_offset 1.33 -- its excess lies in the first 0.3 s, where one camera alone sees the
+# model and one frame's light is off by 0.5 deg (0.83 from 0.3 s on); the measurement-level
+# benchmark gives <= 1.17
 RMS_OVER_FLOOR = 1.3
 RMS_OVER_FLOOR_LIGHT_OFFSET = 1.6
 

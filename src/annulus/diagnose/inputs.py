@@ -16,15 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.ndimage import median_filter
 
 from annulus.fuse.axes import GOOD
+from annulus.fuse.overhead import AXIS_HALF_S
 from annulus.match.forward import DropData
 from annulus.world.registry import Model
 from annulus.world.registry import model as lookup_model
 
 OPTICS_MIN_ALPHA_DEG = 0.5  # below this the tilt's azimuth, hence the complex tilt, is noise
-SHARE_MEDIAN = 31           # frames
 
 
 @dataclass(frozen=True)
@@ -112,10 +111,12 @@ def light_share(tables: dict[str, pd.DataFrame], t: np.ndarray) -> np.ndarray | 
         x = x[np.argsort(x[:, 0])]
         wl, we = 1 / x[:, 1] ** 2, 1 / x[:, 2] ** 2
         inside = (t >= x[0, 0]) & (t <= x[-1, 0])
-        # a running median: single frames where one estimate failed are outliers that
-        # fusion's local fits and rejection take out
-        share = np.interp(t, x[:, 0], median_filter(wl / (wl + we), SHARE_MEDIAN,
-                                                    mode="nearest"))
+        # as fusion's local fit of each camera's axis weighs the frames (+-AXIS_HALF_S, by
+        # 1 / (w_L + w_E)'s inverse): the weighted running mean of the per-frame shares
+        half = max(int(round(AXIS_HALF_S / np.median(np.diff(x[:, 0])))), 1)
+        k = np.ones(2 * half + 1)
+        wsum = np.convolve(wl + we, k, mode="same")
+        share = np.interp(t, x[:, 0], np.convolve(wl, k, mode="same") / wsum)
         w = np.interp(t, x[:, 0], wl + we) * inside
         num += w * share
         den += w
