@@ -77,11 +77,11 @@ def test_damaged_frames_inside_a_pulse_and_the_release_segment(nominal):
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("f", [100.75, 101.3, 98.9, None])
 def test_short_data_segment_after_a_long_gap(seed, f):
-    """Only the last 0.6 s before the net scanned after the release segment: a pulse that
-    lights one whole frame reads to the frame, so counting the pulses across the 7-s gap
-    from the release segment's spacing alone can be one off (a 100-ms error); the box's
-    graded levels (the exposure's overlap with the pulse) settle the count. (A box drawn
-    lit-or-dark cannot: both counts then fit a segment this short.)"""
+    """Only the last 0.6 s before the net scanned after the release segment: the pulse
+    count across the 7-s gap must come out right (one off is a 100-ms error). These graded
+    boxes are counted right from the centres' spacing too; the rendered clip where it was
+    not is tests/test_track_clip.py's far-range case. (A box drawn lit-or-dark cannot settle
+    it: both counts then fit a segment this short.)"""
     rng = np.random.default_rng(100 + seed)
     k, box, rel, f, tau = _clip(rng, 100.0, data=(7.8, 8.4), f=f)
     c = fit_clock(k, box, rel, 100.0)

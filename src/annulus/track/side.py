@@ -61,7 +61,7 @@ def _poly2(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def least_squares(A: np.ndarray, y: np.ndarray) -> np.ndarray:
+def normal_lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Least squares by the normal equations (a few well-scaled columns: coordinates scaled
     to <= 1), by SVD where they are singular."""
     try:
@@ -77,7 +77,7 @@ def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):
     for _ in range(iters):
         if keep.sum() < A.shape[1] + 2:
             break
-        c = least_squares(A[keep], y[keep])
+        c = normal_lstsq(A[keep], y[keep])
         r = y - A @ c
         s = 1.4826 * float(np.median(np.abs(r[keep]))) + 1e-6
         keep = np.abs(r) < k * s

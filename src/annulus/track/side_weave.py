@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.side import least_squares
+from annulus.track.side import normal_lstsq
 
 DOWN = 4
 SMOOTH_PX = 1.0
@@ -108,7 +108,7 @@ def register(img: np.ndarray, ref: WallReference,
         A = np.column_stack([ref.gx[use], ref.gy[use], jth[use], np.ones(use.sum())])
         if len(A) < 100:
             return None
-        sol = least_squares(A, -r[use])
+        sol = normal_lstsq(A, -r[use])
         p += sol[:3]
         if abs(sol[0]) + abs(sol[1]) < 1e-3:
             break

@@ -18,6 +18,8 @@ import math
 import cv2
 import numpy as np
 
+from annulus.track.locate import reduce_picture
+
 PATCH = 96
 MIN_STD = 2.0   # DN: a patch flatter than this has nothing to lock on to
 
@@ -103,10 +105,7 @@ def with_background(ref: dict, image: np.ndarray, lamp_xy=None) -> dict:
         ring = bg[max(y - 14, 0):y + 15, max(x - 14, 0):x + 15]
         if u1 > u0 and v1 > v0 and ring.size:
             bg[v0:v1, u0:u1] = np.median(ring)
-    from annulus.track.locate import reduce_picture
-
-    return {**ref, "background": bg,
-            "background_small": reduce_picture(bg, ref.get("columns", (24, bg.shape[1])))}
+    return {**ref, "background": bg, "background_small": reduce_picture(bg, ref["columns"])}
 
 
 def background_roi(ref: dict | None, shift, box) -> tuple[np.ndarray, int, int] | None:
