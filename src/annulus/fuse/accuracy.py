@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from annulus.fuse.fuse import FusedDrop
+from annulus.track.accuracy import z_stats
 
 
 def _wrap(d):
@@ -90,4 +91,24 @@ def compare(fd: FusedDrop, truth_dir: str | Path, cmalpha_true: float, t_min: fl
         out["cmalpha_eq2"] = p.cmalpha_eq2
         out["cmalpha_err_pct"] = 100 * (p.cmalpha_eq2 / cmalpha_true - 1)
         out["cmalpha_paper_way_err_pct"] = 100 * (p.cmalpha_eq2_paper / cmalpha_true - 1)
+    return out
+
+
+def fused_honesty(fd: FusedDrop, truth_dir: str | Path, t_min: float = 2.0) -> dict:
+    """z statistics (`annulus.track.accuracy.z_stats`) of the fused track's sigmas against
+    truth/ from t_min on: alpha_t, phase (alpha_t >= 3 deg) and the c.g. across the vertical
+    (x and y pooled)."""
+    traj = pd.read_csv(Path(truth_dir) / "trajectory.csv")
+    f = fd.table
+    tr = truth_on(traj, f.t_s.to_numpy())
+    late = (f.t_s >= t_min).to_numpy() & np.isfinite(f.alpha_t_deg.to_numpy())
+    big = late & (tr.alpha_t_deg.to_numpy() >= 3.0)
+    out = {}
+    for name, err, sig in (
+            ("alpha", (f.alpha_t_deg - tr.alpha_t_deg)[late], f.sigma_alpha_deg[late]),
+            ("phase", _wrap(f.phase_deg.to_numpy() - tr.phase_deg.to_numpy())[big],
+             f.sigma_phase_deg.to_numpy()[big]),
+            ("cg", np.concatenate([(f.cg_x_ft - tr.x_ft)[late], (f.cg_y_ft - tr.y_ft)[late]]),
+             np.tile(f.sigma_cg_lateral_ft.to_numpy()[late], 2))):
+        out[f"{name}_z_rms"], out[f"{name}_in_1sigma"] = z_stats(err, sig)
     return out

@@ -25,6 +25,9 @@ MIN_BIAS_DEG = 0.15
 MIN_SIGNIFICANCE = 5.0
 BLOCK_S = 0.5
 REJECT_SIGMA = 4.0
+# the least a camera's stated sigmas are scaled by in `hat_variances` (k^2): the frame-to-frame
+# scatter they come from can overstate an error whose frames are anti-correlated
+K2_MIN = 0.5
 
 
 @dataclass(frozen=True)
@@ -206,6 +209,59 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
         for c in cams:
             if factors[c]:
                 out[c][sel] = sigmas[c][sel] * float(np.median(factors[c]))
+    return out
+
+
+def hat_variances(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str, np.ndarray],
+                  block_s: float = 1.0) -> dict[str, tuple[float, float]]:
+    """Each camera's error variance as a k^2 s^2 + c^2 on its stated sigmas s, from all
+    blocks at once: a three-cornered hat (the mean square of a - b over a block is the sum
+    of their variances there) solved by least squares over every block and pair, each
+    equation scaled by its size, for k^2 >= K2_MIN and c >= 0. k carries an error that grows as the
+    stated sigma does (with range), c one that does not (a floor, such as the light's shape
+    against the pixel grid). Slow errors leave few independent samples in a block, so a
+    solution per block would scatter; two numbers per camera over the drop do not. With two
+    cameras the pair's sum is shared in proportion to their stated variances (k alone).
+    Returns {camera: (k, c)}; cameras without a block in common get (1, 0)."""
+    from scipy.optimize import nnls
+
+    cams = list(values)
+    n = len(cams)
+    blk = np.floor((t - t[0]) / block_s).astype(int)
+    rows, rhs = [], []
+    for b_ in np.unique(blk):
+        sel = blk == b_
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = values[cams[i]][sel] - values[cams[j]][sel]
+                ok = np.all(np.isfinite(d), axis=1)
+                if ok.sum() < 20:
+                    continue
+                r = np.zeros(2 * n)
+                r[i] = _mean_finite(sigmas[cams[i]][sel][ok] ** 2)
+                r[j] = _mean_finite(sigmas[cams[j]][sel][ok] ** 2)
+                r[n + i] = r[n + j] = 1.0
+                w = r[:n].sum()
+                if not w > 0:
+                    continue
+                rows.append(r / w)
+                rhs.append(float(np.mean(d[ok] ** 2)) / w)
+    out = {c: (1.0, 0.0) for c in cams}
+    if not rows:
+        return out
+    M, b = np.array(rows), np.array(rhs)
+    seen = M[:, :n].any(axis=0)
+    if seen.sum() >= 3:
+        cols = np.concatenate([seen, seen])
+        # k^2 = K2_MIN + e, e >= 0
+        x, _ = nnls(M[:, cols], b - K2_MIN * M[:, :n].sum(1))
+        m = int(seen.sum())
+        for q, c in enumerate(np.array(cams)[seen]):
+            out[c] = (float(np.sqrt(K2_MIN + x[q])), float(np.sqrt(x[m + q])))
+    else:
+        k2 = max(float(b.sum() / M[:, :n].sum()), K2_MIN)
+        for c in np.array(cams)[seen]:
+            out[c] = (float(np.sqrt(k2)), 0.0)
     return out
 
 

@@ -105,6 +105,9 @@ def fuse_tracks(tracks: dict[str, ClipTrack], model: Model, release_height_ft: f
     ts = overhead_stage(top, model, notes)
     if ts is None:
         notes.append("no top camera with usable frames: no attitude")
+    factors: dict[str, dict] = {}
+    if ts is not None:
+        top, factors = ts["tracks"], ts["sigma_factors"]
     stations, side_tracks = side_stations(side, model, ts, notes)
     heights = []
     if ts is not None:
@@ -131,6 +134,8 @@ def fuse_tracks(tracks: dict[str, ClipTrack], model: Model, release_height_ft: f
         if ts is not None and p in ts["bias"]:
             b["consensus"] = ts["bias"][p].as_dict()
             b["noise_scale"] = round(ts["scales"][p], 3)
+        if p in factors:
+            b["sigma_factors"] = factors[p]
         if traj is not None and p in traj.residuals:
             b["trajectory"] = traj.residuals[p]
         if p in stations:

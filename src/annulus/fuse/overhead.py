@@ -30,13 +30,15 @@ import numpy as np
 import pandas as pd
 
 from annulus.fuse.axes import axis_of, camera_samples, local_fit, noise_scale
+from annulus.fuse.calibrate import calibrate_tracks
 from annulus.fuse.consensus import check_cameras, combine, error_scales
 from annulus.fuse.trajectory import TrajectoryFit
 from annulus.track.run import ClipTrack
 from annulus.world.registry import Model
 
 FUSED_COLUMNS = ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg", "phase_deg",
-                 "roll_deg", "p_rps", "n_cameras"]
+                 "roll_deg", "p_rps", "n_cameras", "sigma_phase_deg", "cg_x_ft", "cg_y_ft",
+                 "cg_z_ft", "sigma_cg_lateral_ft"]
 GRID_DT_S = 0.01
 AXIS_HALF_S = 0.03      # local fit of each camera's axis: +-3 frames at 100 fps
 PATH_HALF_S = 0.25      # local fit of the c.g.'s lateral path (the velocity's direction)
@@ -111,21 +113,35 @@ def overhead_stage(top: dict[str, ClipTrack], model: Model, notes: list):
     kept, bias = check_cameras(grid, tilts)
     eff = error_scales(grid, {p: tilts[p] for p in kept}, {p: sigs[p] for p in kept})
     A_f, S_f, n_used = combine({p: tilts[p] for p in kept}, eff)
-    # lateral path through all kept cameras' c.g. positions
-    parts = []
+    # each camera's own sigmas calibrated against the others' (`fuse.calibrate`); the
+    # lateral path through all kept cameras' c.g. positions, weighted by them
+    top, factors = calibrate_tracks(top, grid)
+    parts, cg_cams, cg_sigs = [], {}, {}
     for p in kept:
         s = samples[p]
         t = s.t_s.to_numpy()
         xy = s[["cg_x", "cg_y"]].to_numpy()
-        sp = noise_scale(t, xy, np.full(len(t), 0.01), half_s=0.1) * 0.01
-        parts.append((t, xy, np.full(len(t), max(sp, 1e-4))))
+        tab = top[p].table
+        if p in factors and "sigma_cg_lateral_ft" in tab:
+            sp = s[["frame"]].merge(tab[["frame", "sigma_cg_lateral_ft"]], on="frame",
+                                    how="left").sigma_cg_lateral_ft.to_numpy(float)
+            sp = np.where(np.isfinite(sp) & (sp > 0), sp, np.nanmedian(sp))
+        else:
+            sp = np.full(len(t), noise_scale(t, xy, np.full(len(t), 0.01), half_s=0.1) * 0.01)
+        parts.append((t, xy, np.maximum(sp, 1e-5)))
+        cg_cams[p] = local_fit(t, xy, np.maximum(sp, 1e-5), grid, AXIS_HALF_S, deg=2)[0]
+        cg_sigs[p] = np.interp(grid, t, np.maximum(sp, 1e-5))
     tp = np.concatenate([q[0] for q in parts])
     xyp = np.concatenate([q[1] for q in parts])
     sp = np.concatenate([q[2] for q in parts])
     L, SL, VL, SVL = local_fit(tp, xyp, sp, grid, PATH_HALF_S, deg=PATH_DEG, min_pts=8)
+    # the c.g.'s position itself: the cameras' combined as the tilts are (a path fitted over
+    # +-PATH_HALF_S would carry its smoothing's bias), each by its calibrated sigma
+    CG, SCG, _ = combine(cg_cams, cg_sigs)
     return {"samples": samples, "grid": grid, "tilts": tilts, "sigs": sigs, "eff_sigs": eff,
-            "scales": scales, "kept": kept, "bias": bias, "tilt": A_f, "sigma_tilt": S_f, "n_used": n_used,
-            "lateral": L, "sigma_lateral": SL[:, 0], "v_lateral": VL,
+            "scales": scales, "kept": kept, "tracks": top, "sigma_factors": factors, "bias": bias, "tilt": A_f, "sigma_tilt": S_f, "n_used": n_used,
+            "lateral": L, "sigma_lateral": SL[:, 0], "v_lateral": VL, "cg": CG,
+            "sigma_cg": SCG,
             "sigma_v_lateral": SVL[:, 0]}
 
 
@@ -162,6 +178,9 @@ def fused_table(ts, traj: TrajectoryFit | None) -> pd.DataFrame:
     sig_path = np.nan_to_num(ts["sigma_v_lateral"]) / np.maximum(V, 1.0)
     sig = np.degrees(np.hypot(ts["sigma_tilt"] * cos2, sig_path))
     roll, p = _roll(grid, {k: ts["samples"][k] for k in ts["kept"]}, A)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sig_phase = np.degrees(np.radians(sig) / np.sin(np.radians(alpha)))
+    z = traj.height(grid) if traj is not None else np.full(len(grid), np.nan)
     return pd.DataFrame({
         "t_s": grid,
         "x_ft": traj.distance(grid) if traj is not None else np.nan,
@@ -169,5 +188,6 @@ def fused_table(ts, traj: TrajectoryFit | None) -> pd.DataFrame:
         "roll_deg": roll, "p_rps": p, "n_cameras": ts["n_used"].astype(int),
         "tilt_x": A[:, 0], "tilt_y": A[:, 1], "vx_fps": ts["v_lateral"][:, 0],
         "vy_fps": ts["v_lateral"][:, 1],
-        "z_ft": traj.height(grid) if traj is not None else np.nan,
+        "z_ft": z, "sigma_phase_deg": sig_phase, "cg_x_ft": ts["cg"][:, 0],
+        "cg_y_ft": ts["cg"][:, 1], "cg_z_ft": z, "sigma_cg_lateral_ft": ts["sigma_cg"],
     })

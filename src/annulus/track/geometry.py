@@ -84,7 +84,10 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     """Per-frame base centre, range and the two axis estimates in B.
 
     Adds columns base_x_ft, base_y_ft, base_z_ft, range_ft, nl_x/y/z (axis from the light),
-    ne_x/y/z (axis from the ellipses), sig_nl_rad, sig_ne_rad, yb_x/y/z (fiducial direction).
+    ne_x/y/z (axis from the ellipses), sig_nl_rad, sig_ne_rad, yb_x/y/z (fiducial direction),
+    base_u_px, base_v_px (the image of the circle's centre from the conic pose, not the
+    ellipse's centre), sig_base_px (its 1-sigma from the edge fits, per axis) and sig_base_ft
+    (the same across the line of sight at the base's range).
     """
     R_out = WORLD.annulus_outer_radius_in * IN_FT
     R_in = WORLD.annulus_inner_radius_in * IN_FT
@@ -92,7 +95,8 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     n = len(meas)
     out = {k: np.full(n, np.nan) for k in (
         "base_x_ft", "base_y_ft", "base_z_ft", "range_ft", "nl_x", "nl_y", "nl_z", "ne_x",
-        "ne_y", "ne_z", "sig_nl_rad", "sig_ne_rad", "yb_x", "yb_y", "yb_z")}
+        "ne_y", "ne_z", "sig_nl_rad", "sig_ne_rad", "yb_x", "yb_y", "yb_z", "base_u_px",
+        "base_v_px", "sig_base_px", "sig_base_ft")}
     sig_cols = ["sig_" + c for c in ELLIPSE]
     sig_in = ["sig_in_" + c for c in ELLIPSE]
     have_inner = all(c in meas for c in INNER)
@@ -129,6 +133,9 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         rng = float(np.linalg.norm(c - cam.C))
         out["base_x_ft"][i], out["base_y_ft"][i], out["base_z_ft"][i] = c
         out["range_ft"][i] = rng
+        out["base_u_px"][i], out["base_v_px"][i] = cam.project(c)
+        out["sig_base_px"][i] = s_c / math.sqrt(2.0)
+        out["sig_base_ft"][i] = s_c / math.sqrt(2.0) * rng / cam.f_px
         if nl is not None:
             out["nl_x"][i], out["nl_y"][i], out["nl_z"][i] = nl
             sl = math.hypot(r.get("sig_light_px", 0.05), s_c)
@@ -164,6 +171,16 @@ def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float, order: int
     # even) gets n - 1, still above the order
     w = min(max(order + 4 | 1, w), n - (1 - n % 2))
     return savgol_filter(x, w, order, deriv=1, delta=dt, mode="interp")
+
+
+def _derivative_gain(t: np.ndarray, window_s: float, order: int = 3) -> float:
+    """White-noise gain (1/s) of `_smooth_derivative`'s slope at the middle of a run."""
+    tt = t[np.isfinite(t)]
+    if len(tt) < order + 4:
+        return 0.0
+    dt = float(np.median(np.diff(tt)))
+    w = max(int(round(window_s / dt)) | 1, order + 4 | 1)
+    return float(np.sqrt(np.sum(savgol_coeffs(w, order, deriv=1, delta=dt) ** 2)))
 
 
 def _runs(t: np.ndarray, good: np.ndarray) -> list[np.ndarray]:
@@ -269,7 +286,20 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
         sel = groups == g
         sl0[sel] = calibrate_sigma(frames[sel], n_l[sel], sl0[sel])
         se0[sel] = calibrate_sigma(frames[sel], n_e[sel], se0[sel])
-    att = att.assign(sig_nl_rad=sl0, sig_ne_rad=se0)
+    # the base centre's sigma, scaled to the scatter of its position across the line of
+    # sight (x, y: the views look nearly straight down); the pixel sigma scales with it
+    base = att[["base_x_ft", "base_y_ft", "base_z_ft"]].to_numpy()
+    sb_ft = att.sig_base_ft.to_numpy(float).copy() if "sig_base_ft" in att \
+        else np.full(len(att), np.nan)
+    sb_px = att.sig_base_px.to_numpy(float).copy() if "sig_base_px" in att \
+        else np.full(len(att), np.nan)
+    for g in np.unique(groups):
+        sel = groups == g
+        cal = calibrate_sigma(frames[sel], base[sel, :2], sb_ft[sel])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sb_px[sel] *= np.where(sb_ft[sel] > 0, cal / sb_ft[sel], np.nan)
+        sb_ft[sel] = cal
+    att = att.assign(sig_nl_rad=sl0, sig_ne_rad=se0, sig_base_ft=sb_ft, sig_base_px=sb_px)
     nl, sl = smooth_axes(t_all, n_l, att.sig_nl_rad.to_numpy(), smooth_s)
     ne, se = smooth_axes(t_all, n_e, att.sig_ne_rad.to_numpy(), smooth_s)
     wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
@@ -278,8 +308,12 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
     norm = np.linalg.norm(comb, axis=1, keepdims=True)
     xb = np.where(norm > 0, comb / np.where(norm > 0, norm, 1), np.nan)
     sig = np.where(wl + we > 0, 1 / np.sqrt(np.maximum(wl + we, 1e-30)), np.nan)
-    base = att[["base_x_ft", "base_y_ft", "base_z_ft"]].to_numpy()
     cg = base + d_cg * np.where(np.isfinite(xb), xb, np.array([0, 0, -1.0]))
+    # the c.g. across the line of sight: the base centre's error and the axis's, moved d_cg
+    with np.errstate(divide="ignore"):
+        s_ax = 1.0 / np.sqrt(np.where(np.isfinite(sl0), sl0**-2.0, 0.0)
+                             + np.where(np.isfinite(se0), se0**-2.0, 0.0))
+    sig_cg = np.hypot(sb_ft, d_cg * s_ax)
     v = np.full_like(cg, np.nan)
     idx = np.flatnonzero(ok)
     if len(idx) >= 2:
@@ -294,7 +328,11 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
             # short window.
             for j, w, o in ((0, window_s, 3), (1, window_s, 3), (2, window_z_s, 2)):
                 v[idx[seg], j] = _smooth_derivative(t[seg], cg[idx[seg], j], w, o)
-    vhat = v / np.linalg.norm(v, axis=1, keepdims=True)
+    speed = np.linalg.norm(v, axis=1)
+    vhat = v / speed[:, None]
+    # the flight path's direction errs by the lateral velocity's error over the speed: the
+    # c.g.'s per-frame error through the derivative filter's white-noise gain
+    sig = np.hypot(sig, sig_cg * _derivative_gain(t_all, window_s) / np.maximum(speed, 1.0))
 
     def alpha_phase(n):
         c = np.einsum("ij,ij->i", n, vhat)
@@ -310,7 +348,13 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
     with np.errstate(invalid="ignore"):
         roll = np.degrees(roll_angle(np.nan_to_num(Rm)))
     roll[~np.all(np.isfinite(yb), 1) | ~np.all(np.isfinite(xb), 1)] = np.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sig_phase = np.degrees(sig / np.sin(np.radians(a_t)))
     return att.assign(cg_vx_fps=v[:, 0], cg_vy_fps=v[:, 1], cg_vz_fps=v[:, 2],
+                      base_u_px=att.base_u_px if "base_u_px" in att else np.nan,
+                      base_v_px=att.base_v_px if "base_v_px" in att else np.nan,
+                      sigma_base_px=sb_px, cg_x_ft=cg[:, 0], cg_y_ft=cg[:, 1],
+                      cg_z_ft=cg[:, 2], sigma_cg_lateral_ft=sig_cg, sigma_phase_deg=sig_phase,
                       alpha_light_deg=a_l, alpha_ellipse_deg=a_e, alpha_t_deg=a_t,
                       sigma_alpha_deg=np.degrees(sig), phase_deg=ph, roll_deg=roll,
                       phase_light_deg=ph_l, phase_ellipse_deg=ph_e,

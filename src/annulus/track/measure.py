@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 
 from annulus.track.frame import FrameMeasurement, measure_frame
 from annulus.track.weave import background_roi, register, unweave
@@ -25,6 +26,46 @@ def measurement_columns(m: FrameMeasurement) -> dict:
     d["edge_blur_px"] = m.edge_blur_px
     d["outer_arc_fraction"] = m.outer_arc_fraction
     return d
+
+
+_MOVED = ("cx_px", "cy_px", "in_cx_px", "in_cy_px", "light_x_px", "light_y_px", "theta_deg",
+          "in_theta_deg", "fid_deg")
+
+
+def to_mean_gate(raw: pd.DataFrame, principal_point) -> pd.DataFrame:
+    """A top clip's positions and angles carried to the gate's mean position.
+
+    Each frame is registered to the clip's first frame and carried back to that frame's
+    picture, which is itself weaved. The camera's calibration (its principal point) holds
+    for the gate's mean position over the scan: the reference's own weave is then minus the
+    mean of the weaves measured against it, and is taken out here. Without it the base
+    centre carries a constant offset of up to the weave's amplitude (1.5 px). A frame whose
+    weave could not be measured (the registration failed, the background hidden) is first
+    carried back by the weave interpolated from its neighbours (the gate moves smoothly
+    from frame to frame), not left weaved."""
+    cols = ["weave_dx_px", "weave_dy_px", "weave_deg"]
+    keys = [k for k in _MOVED if k in raw]
+    if not all(c in raw for c in cols) or len(keys) < len(_MOVED):
+        return raw
+    w = raw[cols].to_numpy(float)
+    have = np.all(np.isfinite(w), axis=1)
+    if have.sum() < 20:
+        return raw
+    fr = raw.frame.to_numpy(float)
+    seen = np.isfinite(raw.cx_px.to_numpy(float)) | np.isfinite(raw.light_x_px.to_numpy(float))
+    fill = seen & ~have
+    ref = tuple(float(x) for x in -w[have].mean(axis=0))
+    order = np.argsort(fr[have])
+    wi = np.column_stack([np.interp(fr, fr[have][order], w[have][order, j]) for j in range(3)])
+    moved = []
+    for k, row in enumerate(raw[keys].itertuples(index=False)):
+        c = dict(zip(keys, row))
+        if fill[k]:
+            c = _unweave_top(c, tuple(wi[k]), principal_point)
+        moved.append(_unweave_top(c, ref, principal_point))
+    out = raw.assign(**{k: [m[k] for m in moved] for k in keys})
+    out.loc[fill, cols] = wi[fill]
+    return out
 
 
 def _unweave_top(cols: dict, shift, pp) -> dict:

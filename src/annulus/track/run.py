@@ -31,7 +31,10 @@ COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_de
            "light_x_px", "light_y_px", "range_ft", "alpha_light_deg", "alpha_ellipse_deg",
            "alpha_t_deg", "sigma_alpha_deg", "phase_deg", "roll_deg",
            # the two tilt estimates apart, for the light-against-ellipse check (diagnosis)
-           "phase_light_deg", "phase_ellipse_deg", "sigma_light_deg", "sigma_ellipse_deg"]
+           "phase_light_deg", "phase_ellipse_deg", "sigma_light_deg", "sigma_ellipse_deg",
+           # the circle's centre in the picture and the c.g. in B, with their sigmas
+           "sigma_phase_deg", "base_u_px", "base_v_px", "sigma_base_px", "cg_x_ft", "cg_y_ft",
+           "cg_z_ft", "sigma_cg_lateral_ft"]
 STATUSES = ("ok", "partial", "no_model", "no_light", "damaged", "release_segment")
 
 
@@ -304,6 +307,9 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock |
 
 
 def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
+    from annulus.track.measure import to_mean_gate
+
+    raw = to_mean_gate(raw, spec.intrinsics.principal_point_px)
     use = raw.status.isin(["ok", "partial"]).to_numpy()
     cam = Camera.from_spec(spec)
     geo = flight_path_angles(frame_attitude(raw[use].reset_index(drop=True), cam, model), model)
