@@ -18,13 +18,14 @@ Two series are calibrated, each scaling the sigmas that describe it:
 - the c.g. across the building's vertical (cg_x_ft, cg_y_ft), per component sigma
   sigma_cg_lateral_ft (its range error tilted by the line of sight included): scales
   sigma_cg_lateral_ft;
-- the base centre moved along each camera's line of sight to a common height, which leaves
-  the error across the line of sight, per component sigma sigma_base_px in ft at the range:
-  scales sigma_base_px.
+- the base centre's line of sight, compared pairwise across both lines of sight (`_rays`),
+  which leaves the image position's error, per component sigma sigma_base_px in ft at the
+  range: scales sigma_base_px.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -52,18 +53,33 @@ def _series(d: pd.DataFrame, name: str) -> np.ndarray:
     return d[["cg_x_ft", "cg_y_ft"]].to_numpy(float)
 
 
-def _to_common_height(base: dict[str, np.ndarray], cams: dict) -> dict[str, np.ndarray]:
-    """Each camera's base centres (n, 3) moved along its lines of sight to the cameras'
-    median height: what is left between two cameras is the error across the line of sight
-    (the image position's), without the range's."""
-    z = np.nanmedian(np.stack([b[:, 2] for b in base.values()]), axis=0) \
-        if len(base) else np.empty(0)
-    out = {}
+def _rays(base: dict[str, np.ndarray], cams: dict) -> tuple[dict, object]:
+    """Each camera's base centres (n, 3) as points of its lines of sight, and `across(a, b)`:
+    the horizontal direction normal to both cameras' lines of sight. Along it a pair's
+    difference is the error across the lines of sight (the image positions'), free of both
+    ranges' errors and of the height it is taken at; the other component trades with the
+    range and is left out."""
+    los = {}
     for p, b in base.items():
-        los = b - np.asarray(cams[p], float)
+        v = b - np.asarray(cams[p], float)
+        with np.errstate(invalid="ignore"):
+            los[p] = v / np.linalg.norm(v, axis=1, keepdims=True)
+
+    def across(a, b):
+        nrm = np.cross(los[a], los[b])[:, :2]
+        with np.errstate(invalid="ignore"):
+            return nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+    # the points moved along their lines of sight to the cameras' mean height: along
+    # `across` the move adds nothing to first order
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        z = np.nanmean(np.stack([b[:, 2] for b in base.values()]), axis=0)
+    pts = {}
+    for p, b in base.items():
         with np.errstate(invalid="ignore", divide="ignore"):
-            out[p] = (b + ((z - b[:, 2]) / los[:, 2])[:, None] * los)[:, :2]
-    return out
+            pts[p] = (b + ((z - b[:, 2]) / los[p][:, 2])[:, None] * los[p])[:, :2]
+    return pts, across
 
 
 def _on_grid(t: np.ndarray, y: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -105,9 +121,10 @@ def calibrate_tracks(top: dict[str, ClipTrack], grid: np.ndarray,
             t = d.t_s.to_numpy(float)
             vals[p] = _on_grid(t, _series(d, name), grid)
             sigs[p] = _on_grid(t, d[[sig_col]].to_numpy(float), grid)[:, 0]
+        across = None
         if name == "ray":
-            vals = _to_common_height(vals, {p: top[p].spec.pose.position_ft for p in use})
-        kc = hat_variances(grid, vals, sigs, block_s)
+            vals, across = _rays(vals, {p: top[p].spec.pose.position_ft for p in use})
+        kc = hat_variances(grid, vals, sigs, block_s, across)
         for p in use:
             k, c0 = kc[p]
             s0 = new[p][sig_col].to_numpy(float)

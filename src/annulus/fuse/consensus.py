@@ -213,7 +213,7 @@ def error_scales(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str,
 
 
 def hat_variances(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str, np.ndarray],
-                  block_s: float = 1.0) -> dict[str, tuple[float, float]]:
+                  block_s: float = 1.0, across=None) -> dict[str, tuple[float, float]]:
     """Each camera's error variance as a k^2 s^2 + c^2 on its stated sigmas s, from all
     blocks at once: a three-cornered hat (the mean square of a - b over a block is the sum
     of their variances there) solved by least squares over every block and pair, each
@@ -222,18 +222,25 @@ def hat_variances(t: np.ndarray, values: dict[str, np.ndarray], sigmas: dict[str
     against the pixel grid). Slow errors leave few independent samples in a block, so a
     solution per block would scatter; two numbers per camera over the drop do not. With two
     cameras the pair's sum is shared in proportion to their stated variances (k alone).
-    Returns {camera: (k, c)}; cameras without a block in common get (1, 0)."""
+    `across(a, b)`, if given, returns per time the unit direction (n, k) along which the
+    pair's difference is compared (one component), for a pair that shares an error in the
+    others. Returns {camera: (k, c)}; cameras without a block in common get (1, 0)."""
     from scipy.optimize import nnls
 
     cams = list(values)
     n = len(cams)
     blk = np.floor((t - t[0]) / block_s).astype(int)
     rows, rhs = [], []
+    dirs = {}
+    if across is not None:
+        dirs = {(i, j): across(cams[i], cams[j]) for i in range(n) for j in range(i + 1, n)}
     for b_ in np.unique(blk):
         sel = blk == b_
         for i in range(n):
             for j in range(i + 1, n):
                 d = values[cams[i]][sel] - values[cams[j]][sel]
+                if dirs:
+                    d = np.einsum("ij,ij->i", d, dirs[i, j][sel])[:, None]
                 ok = np.all(np.isfinite(d), axis=1)
                 if ok.sum() < 20:
                     continue

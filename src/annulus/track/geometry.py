@@ -86,8 +86,10 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     Adds columns base_x_ft, base_y_ft, base_z_ft, range_ft, nl_x/y/z (axis from the light),
     ne_x/y/z (axis from the ellipses), sig_nl_rad, sig_ne_rad, yb_x/y/z (fiducial direction),
     base_u_px, base_v_px (the image of the circle's centre from the conic pose, not the
-    ellipse's centre), sig_base_px (its 1-sigma from the edge fits, per axis) and sig_base_ft
-    (the same across the line of sight at the base's range).
+    ellipse's centre), sig_base_px (its 1-sigma from the edge fits, per axis), ft_per_px
+    (across the line of sight at the base's range), sig_range_ft (from the outer ellipse's
+    size) and los_lateral (the horizontal part of the unit line of sight, which turns a range
+    error into a lateral one).
     """
     R_out = WORLD.annulus_outer_radius_in * IN_FT
     R_in = WORLD.annulus_inner_radius_in * IN_FT
@@ -96,7 +98,7 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     out = {k: np.full(n, np.nan) for k in (
         "base_x_ft", "base_y_ft", "base_z_ft", "range_ft", "nl_x", "nl_y", "nl_z", "ne_x",
         "ne_y", "ne_z", "sig_nl_rad", "sig_ne_rad", "yb_x", "yb_y", "yb_z", "base_u_px",
-        "base_v_px", "sig_base_px", "sig_base_ft")}
+        "base_v_px", "sig_base_px", "ft_per_px", "sig_range_ft", "los_lateral")}
     sig_cols = ["sig_" + c for c in ELLIPSE]
     sig_in = ["sig_in_" + c for c in ELLIPSE]
     have_inner = all(c in meas for c in INNER)
@@ -135,7 +137,10 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         out["range_ft"][i] = rng
         out["base_u_px"][i], out["base_v_px"][i] = cam.project(c)
         out["sig_base_px"][i] = s_c / math.sqrt(2.0)
-        out["sig_base_ft"][i] = s_c / math.sqrt(2.0) * rng / cam.f_px
+        out["ft_per_px"][i] = rng / cam.f_px
+        sa = se[2] if np.isfinite(se[2]) else 0.05
+        out["sig_range_ft"][i] = rng * sa / e[2]
+        out["los_lateral"][i] = math.hypot(*(c - cam.C)[:2]) / rng
         if nl is not None:
             out["nl_x"][i], out["nl_y"][i], out["nl_z"][i] = nl
             sl = math.hypot(r.get("sig_light_px", 0.05), s_c)
@@ -231,10 +236,11 @@ def _savgol_gains(n: int, w: int) -> np.ndarray:
 # fourth difference: white noise of sigma s gives s; the body's fastest motion (nutation,
 # 2-3 Hz at 100 frames/s) passes with under 0.2 % of its amplitude
 _D4 = np.array([1.0, -4.0, 6.0, -4.0, 1.0]) / math.sqrt(70.0)
+_CHI2_MEDIAN = {1: 0.45494, 2: 2.0 * math.log(2.0)}
 
 
 def calibrate_sigma(frames: np.ndarray, n: np.ndarray, sig: np.ndarray,
-                    half_window: int = 75) -> np.ndarray:
+                    half_window: int = 75, dof: int = 2) -> np.ndarray:
     """Per-frame axis sigmas scaled to the scatter the series itself shows.
 
     The fit residuals behind `sig` miss part of the error (edge-model limits, texture, the
@@ -242,7 +248,8 @@ def calibrate_sigma(frames: np.ndarray, n: np.ndarray, sig: np.ndarray,
     local trend (fourth difference over five consecutive frames, which the body's motion
     does not reach) is compared with it: the scale is the running median, over
     +-half_window frames, of |d4|^2 / sig^2 against that of a chi-square with 2 degrees of
-    freedom. Frames without five consecutive neighbours take the nearest scale; a series
+    freedom (`dof`: 2 for a unit vector's or an image position's, 1 for a scalar's). Frames
+    without five consecutive neighbours take the nearest scale; a series
     too short to tell keeps its sigmas."""
     sig = np.asarray(sig, float)
     good = np.all(np.isfinite(n), axis=1) & np.isfinite(sig) & (sig > 0)
@@ -259,7 +266,7 @@ def calibrate_sigma(frames: np.ndarray, n: np.ndarray, sig: np.ndarray,
     if len(have) < 20:
         return sig
     med = pd.Series(z2[have]).rolling(2 * half_window + 1, center=True, min_periods=10).median()
-    k2 = med.to_numpy() / (2.0 * math.log(2.0))   # the median of chi-square(2) is 2 ln 2
+    k2 = med.to_numpy() / _CHI2_MEDIAN[dof]
     k2 = pd.Series(k2).bfill().ffill().to_numpy()
     scale = np.interp(np.arange(len(sig)), have, np.sqrt(np.maximum(k2, 1e-6)))
     return sig * scale
@@ -286,20 +293,22 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
         sel = groups == g
         sl0[sel] = calibrate_sigma(frames[sel], n_l[sel], sl0[sel])
         se0[sel] = calibrate_sigma(frames[sel], n_e[sel], se0[sel])
-    # the base centre's sigma, scaled to the scatter of its position across the line of
-    # sight (x, y: the views look nearly straight down); the pixel sigma scales with it
+    # the base centre's image and its range, each sigma scaled to its own series' scatter
+    def own(col, series, dof):
+        if col not in att:
+            return np.full(len(att), np.nan)
+        sig = att[col].to_numpy(float).copy()
+        for g in np.unique(groups):
+            sel = groups == g
+            sig[sel] = calibrate_sigma(frames[sel], series[sel], sig[sel], dof=dof)
+        return sig
+
+    nan2 = np.full((len(att), 2), np.nan)
+    sb_px = own("sig_base_px", att[["base_u_px", "base_v_px"]].to_numpy(float)
+                if "base_u_px" in att else nan2, 2)
+    s_rng = own("sig_range_ft", att[["range_ft"]].to_numpy(float), 1)
+    att = att.assign(sig_nl_rad=sl0, sig_ne_rad=se0, sig_base_px=sb_px, sig_range_ft=s_rng)
     base = att[["base_x_ft", "base_y_ft", "base_z_ft"]].to_numpy()
-    sb_ft = att.sig_base_ft.to_numpy(float).copy() if "sig_base_ft" in att \
-        else np.full(len(att), np.nan)
-    sb_px = att.sig_base_px.to_numpy(float).copy() if "sig_base_px" in att \
-        else np.full(len(att), np.nan)
-    for g in np.unique(groups):
-        sel = groups == g
-        cal = calibrate_sigma(frames[sel], base[sel, :2], sb_ft[sel])
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sb_px[sel] *= np.where(sb_ft[sel] > 0, cal / sb_ft[sel], np.nan)
-        sb_ft[sel] = cal
-    att = att.assign(sig_nl_rad=sl0, sig_ne_rad=se0, sig_base_ft=sb_ft, sig_base_px=sb_px)
     nl, sl = smooth_axes(t_all, n_l, att.sig_nl_rad.to_numpy(), smooth_s)
     ne, se = smooth_axes(t_all, n_e, att.sig_ne_rad.to_numpy(), smooth_s)
     wl = np.where(np.isfinite(sl) & np.all(np.isfinite(nl), 1), 1 / np.maximum(sl, 1e-9)**2, 0.0)
@@ -309,11 +318,14 @@ def flight_path_angles(att: pd.DataFrame, model: Model, window_s: float = 0.25,
     xb = np.where(norm > 0, comb / np.where(norm > 0, norm, 1), np.nan)
     sig = np.where(wl + we > 0, 1 / np.sqrt(np.maximum(wl + we, 1e-30)), np.nan)
     cg = base + d_cg * np.where(np.isfinite(xb), xb, np.array([0, 0, -1.0]))
-    # the c.g. across the line of sight: the base centre's error and the axis's, moved d_cg
+    # the c.g. across the vertical: the base centre's image error at its range, the range's
+    # error tilted by the line of sight, and the axis's error moved d_cg
     with np.errstate(divide="ignore"):
         s_ax = 1.0 / np.sqrt(np.where(np.isfinite(sl0), sl0**-2.0, 0.0)
                              + np.where(np.isfinite(se0), se0**-2.0, 0.0))
-    sig_cg = np.hypot(sb_ft, d_cg * s_ax)
+    ft_px = att.ft_per_px.to_numpy(float) if "ft_per_px" in att else np.nan
+    los = att.los_lateral.to_numpy(float) if "los_lateral" in att else np.nan
+    sig_cg = np.sqrt((sb_px * ft_px) ** 2 + (s_rng * los) ** 2 + (d_cg * s_ax) ** 2)
     v = np.full_like(cg, np.nan)
     idx = np.flatnonzero(ok)
     if len(idx) >= 2:

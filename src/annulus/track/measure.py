@@ -40,9 +40,10 @@ def to_mean_gate(raw: pd.DataFrame, principal_point) -> pd.DataFrame:
     for the gate's mean position over the scan: the reference's own weave is then minus the
     mean of the weaves measured against it, and is taken out here. Without it the base
     centre carries a constant offset of up to the weave's amplitude (1.5 px). A frame whose
-    weave could not be measured (the registration failed, the background hidden) is first
-    carried back by the weave interpolated from its neighbours (the gate moves smoothly
-    from frame to frame), not left weaved."""
+    weave could not be measured (the registration failed, the background hidden), or whose
+    measured weave leaves its neighbours' course (`_weave_outliers`), is carried back by the
+    weave interpolated from its neighbours instead: the gate moves smoothly from frame to
+    frame."""
     cols = ["weave_dx_px", "weave_dy_px", "weave_deg"]
     keys = [k for k in _MOVED if k in raw]
     if not all(c in raw for c in cols) or len(keys) < len(_MOVED):
@@ -52,20 +53,42 @@ def to_mean_gate(raw: pd.DataFrame, principal_point) -> pd.DataFrame:
     if have.sum() < 20:
         return raw
     fr = raw.frame.to_numpy(float)
+    have &= ~_weave_outliers(fr, w, have)
     seen = np.isfinite(raw.cx_px.to_numpy(float)) | np.isfinite(raw.light_x_px.to_numpy(float))
-    fill = seen & ~have
+    fix = seen & ~have
     ref = tuple(float(x) for x in -w[have].mean(axis=0))
     order = np.argsort(fr[have])
     wi = np.column_stack([np.interp(fr, fr[have][order], w[have][order, j]) for j in range(3)])
+    # carried back by the weave it was measured with (none: 0), now by the interpolated one
+    dw = wi - np.nan_to_num(w)
     moved = []
     for k, row in enumerate(raw[keys].itertuples(index=False)):
         c = dict(zip(keys, row))
-        if fill[k]:
-            c = _unweave_top(c, tuple(wi[k]), principal_point)
+        if fix[k]:
+            c = _unweave_top(c, tuple(dw[k]), principal_point)
         moved.append(_unweave_top(c, ref, principal_point))
     out = raw.assign(**{k: [m[k] for m in moved] for k in keys})
-    out.loc[fill, cols] = wi[fill]
+    out.loc[fix, cols] = wi[fix]
     return out
+
+
+def _weave_outliers(frames: np.ndarray, w: np.ndarray, have: np.ndarray,
+                    half: int = 5, n_sigma: float = 6.0) -> np.ndarray:
+    """Frames whose measured weave (dx, dy, deg) leaves the smooth course of its neighbours'
+    (running median over +-half measured frames) by more than n_sigma robust scatters: a
+    registration caught by a dust speck or the model's own edge."""
+    bad = np.zeros(len(w), bool)
+    idx = np.flatnonzero(have)
+    idx = idx[np.argsort(frames[idx])]
+    if len(idx) < 2 * half + 1:
+        return bad
+    ws = pd.DataFrame(w[idx])
+    res = (ws - ws.rolling(2 * half + 1, center=True, min_periods=3).median()).to_numpy()
+    for cols, floor in (([0, 1], 0.05), ([2], 0.005)):
+        r = np.sqrt(np.nansum(res[:, cols] ** 2, axis=1))
+        scale = 1.4826 * np.nanmedian(r)
+        bad[idx] |= r > max(n_sigma * scale, floor)
+    return bad
 
 
 def _unweave_top(cols: dict, shift, pp) -> dict:
