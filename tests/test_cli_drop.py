@@ -48,7 +48,9 @@ def test_drop_outputs(first_run):
         assert (res / f).is_file(), f
     fused = pd.read_csv(res / "fused.csv")
     assert list(fused.columns) == ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg",
-                                   "phase_deg", "roll_deg", "p_rps", "n_cameras"]
+                                   "phase_deg", "roll_deg", "p_rps", "n_cameras",
+                                   "sigma_phase_deg", "cg_x_ft", "cg_y_ft", "cg_z_ft",
+                                   "sigma_cg_lateral_ft"]
     fit = json.loads((res / "fit.json").read_text())
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit

@@ -66,7 +66,7 @@ def test_campaign_json(mixed):
     _, res = mixed
     js = json.loads(json.dumps(res.to_json(), allow_nan=False))
     assert js["model"] == "model3" and len(js["drops"]) == 3
-    assert set(js["params"]) == set(TRUTH)
+    assert set(js["params"]) == set(TRUTH) | {"CD"}
     C = np.array(js["correlation"]["matrix"])
     assert np.allclose(C, C.T) and np.allclose(np.diag(C), 1.0)
     assert js["n"] == sum(d["n"] for d in js["drops"])

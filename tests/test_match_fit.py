@@ -89,10 +89,10 @@ def test_clalpha_cdyn_correlation_and_prior_propagation(clean_fits):
     # A single near-terminal drop constrains one combination of C_Lα and C_dyn.
     assert fit.correlation[i, j] > 0.99
     # Holding C_Lα at the prior mean propagates the prior along the degeneracy: the sigma is
-    # (conditional² + (slope · 0.1)²)^½, far above the conditional one.
+    # (conditional² + (slope · prior sigma)²)^½, far above the conditional one.
     held = fit_drop(track, "model3", fit_clalpha=False)
     s = held.cdyn_given_clalpha
-    expect = math.hypot(s["sigma"], s["slope"] * 0.1)
+    expect = math.hypot(s["sigma"], s["slope"] * held.clalpha_prior[1])
     assert held.sigma("Cdyn") == pytest.approx(expect, rel=1e-6)
     assert held.sigma("Cdyn") > 10 * s["sigma"]
     assert "CLalpha" in held.not_identifiable and held.fixed["CLalpha"] == sp.model.CLalpha

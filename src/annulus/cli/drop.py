@@ -74,8 +74,8 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
     from annulus.fuse.fuse import write_outputs
-    from annulus.match import DropData, bracket_curves
-    from annulus.match.forward import predict
+    from annulus.match import bracket_curves
+    from annulus.match.forward import drop_data, predict
     from annulus.report import figures
 
     m = read_manifest(manifest, check_clips=False)
@@ -92,7 +92,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
         write_text(out / "tracks" / f"{profile}.csv",
                    ct.table.to_csv(index=False, float_format="%.6g", lineterminator="\n"))
     write_outputs(fd, out)
-    data = DropData.from_track(fd.table, m.model)
+    data = drop_data(fd, m.model, m.density_slug_ft3)
     print(f"annulus-drop: {m.id}: fitting the 6-DOF to {data.n} fused samples", file=sys.stderr)
     stages.prefetch_fit(data, profile=True)  # independent of the diagnosis: alongside it
     V = _speed(fd.table, m.model)
@@ -260,7 +260,7 @@ def _start_on_cluster(ids: dict[str, Path], client, workers: int, cache_dir) -> 
     from annulus.cache import DropStages
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
-    from annulus.match import DropData
+    from annulus.match.forward import drop_data
 
     stages = {mid: DropStages(cache_dir, workers=workers, progress=sys.stderr.isatty(),
                               client=client) for mid in ids}
@@ -274,7 +274,7 @@ def _start_on_cluster(ids: dict[str, Path], client, workers: int, cache_dir) -> 
             fd = stages[mid].fuse(mf)
         except InputError:
             continue  # analyse_drop raises it again
-        stages[mid].prefetch_fit(DropData.from_track(fd.table, m.model), profile=True)
+        stages[mid].prefetch_fit(drop_data(fd, m.model, m.density_slug_ft3), profile=True)
         stages[mid].prefetch_diagnose(from_fused(fd, m.model),
                                       speed_fps=_speed(fd.table, m.model))
     return stages

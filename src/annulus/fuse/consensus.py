@@ -27,7 +27,7 @@ BLOCK_S = 0.5
 REJECT_SIGMA = 4.0
 # the least a camera's stated sigmas are scaled by in `hat_variances` (k^2): the frame-to-frame
 # scatter they come from can overstate an error whose frames are anti-correlated
-K2_MIN = 0.5
+K2_MIN = 1.0
 
 
 @dataclass(frozen=True)

@@ -14,28 +14,28 @@ is scaled by its own s² τ, the informations are summed, and the priors (C_Lα,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
 from annulus.match.fit import (
-    CLALPHA_PRIOR_SIGMA,
     Estimate,
     FitResult,
     fit_drop,
     json_num,
     reported_values,
+    table_priors,
 )
 from annulus.match.forward import (
     CARRIED,
     COEFFS,
     ICS,
+    NAMES,
     STEPS,
     DropData,
-    predict,
-    residuals,
+    all_residuals,
     solve_ics,
 )
 from annulus.match.problem import SCALE
@@ -102,28 +102,36 @@ class CampaignResult:
         }
 
 
-class _Campaign:
-    """x = [Cdyn, Cmalpha, CLalpha] + [alpha0_x, alpha0_y, cone_x, cone_y] per drop."""
+NC = len(COEFFS)
 
-    def __init__(self, datas: list[DropData], prior: tuple[float, float]):
-        self.datas, self.prior = datas, prior
+
+class _Campaign:
+    """x = the shared COEFFS + [alpha0_x, alpha0_y, cone_x, cone_y] per drop. `priors`:
+    Gaussian rows {coefficient: [(mean, sigma), ...]} (the table's, and each drop's fall)."""
+
+    def __init__(self, datas: list[DropData], priors: dict[str, list[tuple[float, float]]]):
+        self.datas, self.priors = datas, priors
+        self.prior = priors["CLalpha"][0]
         self._cache: tuple[bytes, list[np.ndarray]] | None = None
 
     def theta(self, x: np.ndarray, j: int) -> dict[str, float]:
-        own = x[3 + 4 * j: 7 + 4 * j]
-        return dict(zip(COEFFS, map(float, x[:3])), **dict(zip(ICS, map(float, own))),
+        own = x[NC + 4 * j: NC + 4 + 4 * j]
+        return dict(zip(COEFFS, map(float, x[:NC])), **dict(zip(ICS, map(float, own))),
                     p_rps=self.datas[j].p_rps)
 
     def drop_residuals(self, x: np.ndarray) -> list[np.ndarray]:
         key = x.tobytes()
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, [residuals(d, predict(d, self.theta(x, j)))
+            self._cache = (key, [all_residuals(d, self.theta(x, j))
                                  for j, d in enumerate(self.datas)])
         return self._cache[1]
 
+    def _rows(self) -> list[tuple[int, float, float]]:
+        return [(COEFFS.index(k), mu, sg) for k, g in self.priors.items() for mu, sg in g]
+
     def fun(self, x: np.ndarray) -> np.ndarray:
-        return np.concatenate(self.drop_residuals(x) + [[(x[2] - self.prior[0]) /
-                                                          self.prior[1]]])
+        return np.concatenate(self.drop_residuals(x)
+                              + [[(x[i] - mu) / sg for i, mu, sg in self._rows()]])
 
     def drop_jacobian(self, x: np.ndarray, j: int, names: list[str]) -> np.ndarray:
         """Forward differences of drop j's residuals over `names` (of CARRIED)."""
@@ -133,27 +141,30 @@ class _Campaign:
         for c, k in enumerate(names):
             t2 = dict(th)
             t2[k] += STEPS[k]
-            J[:, c] = (residuals(d, predict(d, t2)) - r0) / STEPS[k]
+            J[:, c] = (all_residuals(d, t2) - r0) / STEPS[k]
         return J
 
     def jac(self, x: np.ndarray) -> np.ndarray:
         rows = []
         for j in range(len(self.datas)):
-            Jj = self.drop_jacobian(x, j, list(CARRIED[:7]))
+            Jj = self.drop_jacobian(x, j, list(NAMES))
             block = np.zeros((Jj.shape[0], len(x)))
-            block[:, :3] = Jj[:, :3]
-            block[:, 3 + 4 * j: 7 + 4 * j] = Jj[:, 3:7]
+            block[:, :NC] = Jj[:, :NC]
+            block[:, NC + 4 * j: NC + 4 + 4 * j] = Jj[:, NC:]
             rows.append(block)
-        prior_row = np.zeros((1, len(x)))
-        prior_row[0, 2] = 1.0 / self.prior[1]
-        return np.vstack(rows + [prior_row])
+        pr = self._rows()
+        prior_rows = np.zeros((len(pr), len(x)))
+        for r, (i, _, sg) in enumerate(pr):
+            prior_rows[r, i] = 1.0 / sg
+        return np.vstack(rows + [prior_rows])
 
 
 def fit_campaign(tracks: list[pd.DataFrame | DropData], model: str | Model | None = None,
                  p_rps: list[float | None] | None = None, *,
                  clalpha_prior: tuple[float, float] | None = None,
                  max_nfev: int = 30) -> CampaignResult:
-    """Fit shared C_dyn, C_mα, C_Lα to several drops of one model.
+    """Fit shared C_dyn, C_mα, C_Lα and C_D to several drops of one model (each drop's
+    complex yaw, and its c.g.'s path and fall where its track has them).
 
     Parameters
     ----------
@@ -164,7 +175,7 @@ def fit_campaign(tracks: list[pd.DataFrame | DropData], model: str | Model | Non
     p_rps : list, optional
         Measured roll rate per drop (None entries: from the track).
     clalpha_prior : (mean, sigma), optional
-        Default (table value, 0.1).
+        Default (table value, `fit.PRIOR_REL` of it).
     max_nfev : int
         Budget of the joint Levenberg-Marquardt stage.
 
@@ -178,13 +189,18 @@ def fit_campaign(tracks: list[pd.DataFrame | DropData], model: str | Model | Non
     if len({d.model.id for d in datas}) != 1:
         raise ValueError("a campaign is one model's drops")
     m = datas[0].model
-    prior = clalpha_prior or (m.CLalpha, CLALPHA_PRIOR_SIGMA)
-    singles = [fit_drop(d, clalpha_prior=prior) for d in datas]
+    table = table_priors(m, None, clalpha_prior)
+    singles = [fit_drop(d, clalpha_prior=table["CLalpha"]) for d in datas]
+    # each drop's path weighted as its own fit found; each drop's fall a row on the shared C_D
+    datas = [replace(d, path_weight=s.channels.get("lateral_path", {}).get("weight") or 1.0)
+             for d, s in zip(datas, singles)]
+    priors = {k: [v] for k, v in table.items()}
+    priors["CD"] += [d.cd_fall for d in datas if d.cd_fall is not None]
     # Shared start: the singles' coefficient estimates combined by their information.
-    F = np.zeros((3, 3))
-    b = np.zeros(3)
+    F = np.zeros((NC, NC))
+    b = np.zeros(NC)
     for s in singles:
-        Fi = safe_inverse(s.cov_internal[:3, :3])
+        Fi = safe_inverse(s.cov_internal[:NC, :NC])
         F += Fi
         b += Fi @ np.array([s.theta[k] for k in COEFFS])
     c0 = np.linalg.solve(F, b)
@@ -193,7 +209,7 @@ def fit_campaign(tracks: list[pd.DataFrame | DropData], model: str | Model | Non
     for d in datas:
         ics, _ = solve_ics(d, coeffs)
         x0 += [ics[k] for k in ICS]
-    prob = _Campaign(datas, prior)
+    prob = _Campaign(datas, priors)
     scale = np.array([SCALE[k] for k in COEFFS] + [SCALE[k] for k in ICS] * len(datas))
     sol = least_squares(prob.fun, np.array(x0), jac=prob.jac, method="lm", x_scale=scale,
                         ftol=1e-6, xtol=1e-6, gtol=1e-10, max_nfev=max_nfev)
@@ -204,23 +220,27 @@ def _summarize(prob: _Campaign, x: np.ndarray, converged: bool,
                singles: list[FitResult]) -> CampaignResult:
     datas, prior = prob.datas, prob.prior
     D = len(datas)
-    # Global parameter order: shared 3, then per drop its 4 ICs and p.
-    npar = 3 + 5 * D
+    # Global parameter order: shared NC, then per drop its 4 ICs and p.
+    npar = NC + 5 * D
     info = np.zeros((npar, npar))
     prior_info = np.zeros(npar)
-    prior_info[2] = 1.0 / prior[1] ** 2
+    for i, _, sg in prob._rows():
+        prior_info[i] += 1.0 / sg ** 2
     stats = []
     for j, d in enumerate(datas):
         Jj = prob.drop_jacobian(x, j, list(CARRIED))
         r = prob.drop_residuals(x)[j]
-        Fj, s2, tau = scaled_information(Jj, r, 3 + 4 * D)
-        idx = [0, 1, 2] + list(range(3 + 5 * j, 8 + 5 * j))
+        n_xi = 2 * d.n
+        Fj, s2, tau = scaled_information(Jj[:n_xi], r[:n_xi], NC + 4 * D)
+        if len(r) > n_xi:  # the path: its own s² τ
+            Fj = Fj + scaled_information(Jj[n_xi:], r[n_xi:], NC + 4 * D)[0]
+        idx = list(range(NC)) + list(range(NC + 5 * j, NC + 5 + 5 * j))
         info[np.ix_(idx, idx)] += Fj
         if d.p_sigma_rps > 0:
-            prior_info[7 + 5 * j] = 1.0 / d.p_sigma_rps ** 2
+            prior_info[NC + 4 + 5 * j] = 1.0 / d.p_sigma_rps ** 2
         else:  # exact p: pin it
-            prior_info[7 + 5 * j] = 1e30
-        rms = float(np.sqrt(np.mean((r * np.tile(d.sigma_deg, 2)) ** 2)))
+            prior_info[NC + 4 + 5 * j] = 1e30
+        rms = float(np.sqrt(np.mean((r[:n_xi] * np.tile(d.sigma_deg, 2)) ** 2)))
         stats.append((idx, rms, s2, tau))
     cov = safe_inverse(info + np.diag(prior_info))
     drops = []
@@ -231,8 +251,8 @@ def _summarize(prob: _Campaign, x: np.ndarray, converged: bool,
         names = ("alpha0_deg", "phase0_deg", "cone_deg", "cone_az_deg")
         drops.append({"p_rps": datas[j].p_rps, "n": datas[j].n, "rms_deg": rms, "s2": s2,
                       "tau": tau, "params": {k: Estimate(float(v), float(s))
-                                             for k, v, s in zip(names, vals[3:], sig[3:])}})
-    c3 = cov[:3, :3]
+                                             for k, v, s in zip(names, vals[NC:], sig[NC:])}})
+    c3 = cov[:NC, :NC]
     params = {k: Estimate(float(x[i]), float(math.sqrt(c3[i, i]))) for i, k in enumerate(COEFFS)}
     notes = {}
     share = c3[2, 2] / prior[1] ** 2
@@ -242,6 +262,6 @@ def _summarize(prob: _Campaign, x: np.ndarray, converged: bool,
         if not params[k].sigma <= 0.5 * abs(params[k].value):
             notes[k] = f"relative sigma {params[k].sigma / max(abs(params[k].value), 1e-12):.2f}"
     m = datas[0].model
-    fixed = {"CD": m.CD, "Cmpalpha": 0.0, "Clp": 0.0}
+    fixed = {"Cmpalpha": 0.0, "Clp": 0.0}
     return CampaignResult(m.id, params, COEFFS, correlation(c3), tuple(drops), converged,
                           fixed, notes, prior, tuple(singles))

@@ -10,13 +10,18 @@ uncertainty.
 C_Lα and C_dyn
 --------------
 The slow mode of Eq. (1) grows as exp(-χ(ζ + ψ)) with ζ + ψ = C_Lα(1 + r) - (m d²/I) C_dyn
-(1 - r), r = P/(P² - 4M)^½: a drop at near-terminal speed constrains this one combination,
-so C_Lα and C_dyn come out correlated at 0.999 or more. The fit therefore frees C_Lα under a
-Gaussian prior (default: the models table's value with sigma 0.1 per rad, about 17% of the
-60-deg models' -0.60, the spread of reconstructed C_Lα across the WORLD.md shapes), and the
-covariance carries the prior's uncertainty into C_dyn's sigma. The conditional result, C_dyn
-if C_Lα were exactly the prior mean, is reported beside it (`cdyn_given_clalpha`), with the
-slope dC_dyn/dC_Lα of the degeneracy line, so a better C_Lα can be applied afterwards.
+(1 - r), r = P/(P² - 4M)^½: from the complex yaw alone a drop at near-terminal speed
+constrains this one combination, and C_Lα and C_dyn come out correlated at 0.999 or more. The
+c.g.'s swerve separates them: the lift turns with the precession and the path circles with
+it, by an amount proportional to C_Lα and hardly moved by C_dyn. So where the track has the
+c.g.'s lateral path it is fitted too (`forward.path_residuals`), and C_D from the fall
+(`forward.cd_from_fall`). C_D, C_Lα, C_mα and C_dyn are all free; the models table's values
+enter only as weak Gaussian priors of half WORLD.md's range (`PRIOR_REL`: 3%, 15%, 5% of
+nominal), so a body off the table is measured, not assumed. Each channel is weighted by its
+own noise and correlation time: after a first solve the path's residuals are scaled so that
+their s² τ equals the complex yaw's, and the fit is repeated. The conditional result, C_dyn
+if C_Lα were exactly the table's, is reported beside it (`cdyn_given_clalpha`), with the
+slope dC_dyn/dC_Lα of the yaw's degeneracy line, as a diagnostic.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pandas as pd
 
-from annulus.match.forward import CARRIED, ICS, NAMES, DropData, jacobian, sim_params
+from annulus.match.forward import CARRIED, COEFFS, ICS, NAMES, DropData, jacobian, sim_params
 from annulus.match.problem import Problem
 from annulus.match.profile import profile_cdyn
 from annulus.match.start import start_values
@@ -42,8 +47,10 @@ from annulus.match.uncertainty import (
 from annulus.physics.sixdof import SimParams
 from annulus.world.registry import Model
 
-CLALPHA_PRIOR_SIGMA = 0.1
-REPORTED = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_deg", "phase0_deg", "cone_deg",
+# the table's coefficients as priors: sigma = half WORLD.md's range, relative to nominal
+PRIOR_REL = {"CD": 0.03, "CLalpha": 0.15, "Cmalpha": 0.05}
+CLALPHA_PRIOR_SIGMA = 0.09   # PRIOR_REL's for the 60-deg models' C_Lα of -0.60
+REPORTED = ("Cdyn", "Cmalpha", "CLalpha", "CD", "alpha0_deg", "phase0_deg", "cone_deg",
             "cone_az_deg")
 REL_SIGMA_MAX = 0.5      # a coefficient with sigma above half its value is not identified
 PRIOR_SHARE_MAX = 0.5    # ... nor one whose variance is more than half the prior's
@@ -122,6 +129,8 @@ class FitResult:
     free: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
     profile: Any = None
+    priors: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         return self.params[name].value
@@ -149,6 +158,9 @@ class FitResult:
             "cdyn_given_clalpha": {k: json_num(v) for k, v in self.cdyn_given_clalpha.items()},
             "clalpha_prior": (None if self.clalpha_prior is None else
                               {"mean": self.clalpha_prior[0], "sigma": self.clalpha_prior[1]}),
+            "priors": {k: {"mean": json_num(v[0]), "sigma": json_num(v[1])}
+                       for k, v in self.priors.items()},
+            "channels": self.channels,
             "covariance_scaling": {"method": "reduced chi-square x residual autocorrelation "
                                    "time (Geyer initial positive sequence)",
                                    "s2": json_num(self.s2), "tau_frames": json_num(self.tau)},
@@ -165,29 +177,49 @@ def json_num(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def table_priors(m: Model, cd_fall: tuple[float, float] | None = None,
+                 clalpha_prior: tuple[float, float] | None = None
+                 ) -> dict[str, tuple[float, float]]:
+    """Gaussian priors {name: (mean, sigma)}: the table's C_D, C_Lα and C_mα with sigma
+    `PRIOR_REL` of nominal (C_Lα's replaced by `clalpha_prior` if given), C_D's combined
+    with the fall's measurement."""
+    pri = {k: (float(getattr(m, k)), r * abs(float(getattr(m, k))))
+           for k, r in PRIOR_REL.items()}
+    if clalpha_prior is not None:
+        pri["CLalpha"] = (float(clalpha_prior[0]), float(clalpha_prior[1]))
+    if cd_fall is not None and np.all(np.isfinite(cd_fall)) and cd_fall[1] > 0:
+        (m0, s0), (m1, s1) = pri["CD"], cd_fall
+        w0, w1 = s0 ** -2, s1 ** -2
+        pri["CD"] = ((w0 * m0 + w1 * m1) / (w0 + w1), (w0 + w1) ** -0.5)
+    return pri
+
+
 def fit_drop(track: pd.DataFrame | DropData, model: str | Model | None = None,
              p_rps: float | None = None, *, clalpha_prior: tuple[float, float] | None = None,
-             fit_clalpha: bool = True, fit_nutation: bool = True,
+             fit_clalpha: bool = True, fit_nutation: bool = True, fit_cd: bool = True,
              start: dict[str, float] | None = None, max_nfev: int = 40,
              profile: bool = False) -> FitResult:
-    """Fit C_dyn, C_mα (, C_Lα) and the release conditions of one drop.
+    """Fit C_dyn, C_mα, C_Lα, C_D and the release conditions of one drop.
 
     Parameters
     ----------
     track : DataFrame or DropData
-        Fused track: t_s, alpha_t_deg, phase_deg, sigma_alpha_deg (and p_rps, speed_fps).
+        Fused track: t_s, alpha_t_deg, phase_deg, sigma_alpha_deg (and p_rps, speed_fps, the
+        c.g.'s lateral path cg_x_ft, cg_y_ft, sigma_cg_lateral_ft).
     model : str or Model
         Required with a DataFrame.
     p_rps : float, optional
         Measured roll rate, held fixed (default: the track's median p_rps).
     clalpha_prior : (mean, sigma), optional
-        Gaussian prior on C_Lα; default (table value, `CLALPHA_PRIOR_SIGMA`).
+        Gaussian prior on C_Lα; default (table value, `PRIOR_REL` of it).
     fit_clalpha : bool
         False holds C_Lα at the prior mean; its prior sigma is still propagated into the
         covariance along the degeneracy (σ² = σ_cond² + (dC_dyn/dC_Lα · σ_prior)²), so
         C_dyn's sigma stays honest.
     fit_nutation : bool
         False holds the release coning (the K1 mode) at zero.
+    fit_cd : bool
+        False holds C_D at its prior's mean (the table's, with the fall's if measured).
     start : dict, optional
         Starting values of internal parameters (`forward.NAMES`) overriding the search.
     max_nfev : int
@@ -202,31 +234,52 @@ def fit_drop(track: pd.DataFrame | DropData, model: str | Model | None = None,
     """
     data = track if isinstance(track, DropData) else DropData.from_track(track, model, p_rps)
     m = data.model
-    prior = clalpha_prior or (m.CLalpha, CLALPHA_PRIOR_SIGMA)
+    priors = table_priors(m, data.cd_fall, clalpha_prior)
+    prior = priors["CLalpha"]
     theta = start_values(data, prior[0], fit_nutation)
+    theta["CD"] = priors["CD"][0]
     if not fit_nutation:
         theta.update(cone_x_deg=0.0, cone_y_deg=0.0)
     theta.update(start or {})
-    free = [k for k in NAMES if (fit_clalpha or k != "CLalpha")
+    free = [k for k in NAMES if (fit_clalpha or k != "CLalpha") and (fit_cd or k != "CD")
             and (fit_nutation or not k.startswith("cone"))]
-    prob = Problem(data, theta, free, prior)
+    prob = Problem(data, theta, free, priors)
     sol = prob.solve(max_nfev)
+    if data.has_path:
+        # each channel by its own noise and correlation time: the path's residuals scaled to
+        # the yaw's s² τ, then solved again from there
+        w = _path_weight(data, prob.data_residuals(sol.x), len(free))
+        data = replace(data, path_weight=w)
+        prob = Problem(data, prob.unpack(sol.x), free, priors)
+        sol = prob.solve(max_nfev)
     theta = prob.unpack(sol.x)
-    fixed = {"p_rps": data.p_rps, "p_sigma_rps": data.p_sigma_rps, "CD": m.CD,
-             "Cmpalpha": 0.0, "Clp": 0.0}
+    fixed = {"p_rps": data.p_rps, "p_sigma_rps": data.p_sigma_rps, "Cmpalpha": 0.0, "Clp": 0.0}
+    if not fit_cd:
+        fixed["CD"] = theta["CD"]
     if not fit_clalpha:
         fixed["CLalpha"] = theta["CLalpha"]
     if not fit_nutation:
         fixed.update(cone_deg=0.0)
-    res = summarize(data, theta, free, prior, bool(sol.success), fixed)
+    res = summarize(data, theta, free, priors, bool(sol.success), fixed)
     if profile:
         res = replace(res, profile=profile_cdyn(data, res))
     return res
 
 
+def _path_weight(data: DropData, r: np.ndarray, n_par: int) -> float:
+    """The factor on the path's residuals that gives them the complex yaw's s² τ."""
+    n_xi = 2 * data.n
+    _, s2x, tx = scaled_information(np.zeros((n_xi, 0)), r[:n_xi], n_par)
+    rp = r[n_xi:] / data.path_weight
+    _, s2p, tp = scaled_information(np.zeros((len(rp), 0)), rp, n_par)
+    if not (s2p > 0 and tp > 0):
+        return data.path_weight
+    return float(math.sqrt(s2x * tx / (s2p * tp)))
+
+
 def summarize(data: DropData, theta: dict[str, float], free: list[str],
-              prior: tuple[float, float], converged: bool, fixed: dict[str, float]
-              ) -> FitResult:
+              priors: dict[str, tuple[float, float]] | tuple[float, float], converged: bool,
+              fixed: dict[str, float]) -> FitResult:
     """Covariance, reported parameters and identifiability at a solution `theta`.
 
     The Jacobian is taken over the free parameters, C_Lα and the roll rate (always: when C_Lα
@@ -235,14 +288,34 @@ def summarize(data: DropData, theta: dict[str, float], free: list[str],
     prior); a held one gives the conditional covariance plus the prior's variance along
     the degeneracy slopes.
     """
+    if isinstance(priors, tuple):
+        priors = {"CLalpha": priors}
+    prior = priors["CLalpha"]
     theta = dict(theta, p_rps=data.p_rps)
     carry = [k for k in CARRIED if k in free or k == "CLalpha"
              or (k == "p_rps" and data.p_sigma_rps > 0)]
     r, J = jacobian(data, theta, carry)
-    info, s2, tau = scaled_information(J, r, len(free))
+    # each channel's information scaled by its own s² τ
+    n_xi = 2 * data.n
+    info, s2, tau = scaled_information(J[:n_xi], r[:n_xi], len(free))
+    channels = {"complex_yaw": {"n": int(data.n), "s2": json_num(s2), "tau_frames":
+                                json_num(tau)}}
+    if len(r) > n_xi:
+        info_p, s2p, taup = scaled_information(J[n_xi:], r[n_xi:], len(free))
+        info = info + info_p
+        channels["lateral_path"] = {"n": int(len(data.cg_t_s)), "s2": json_num(s2p),
+                                    "tau_frames": json_num(taup),
+                                    "weight": json_num(data.path_weight),
+                                    "rms_in": json_num(12 * float(np.sqrt(np.mean(
+                                        (r[n_xi:] / data.path_weight * np.tile(
+                                            data.cg_sigma_ft, 2)) ** 2))))}
+    if data.cd_fall is not None:
+        channels["fall"] = {"CD": json_num(data.cd_fall[0]), "sigma": json_num(data.cd_fall[1])}
     ia = carry.index("CLalpha")
     prior_info = np.zeros(len(carry))
-    prior_info[ia] = 1.0 / prior[1] ** 2
+    for k, (_, sg) in priors.items():
+        if k in carry:
+            prior_info[carry.index(k)] = 1.0 / sg ** 2
     if "p_rps" in carry:
         prior_info[carry.index("p_rps")] = 1.0 / data.p_sigma_rps ** 2
     # Conditional on C_Lα (noise and p only), and the slopes d(others)/dC_Lα of the data's
@@ -277,7 +350,7 @@ def summarize(data: DropData, theta: dict[str, float], free: list[str],
     fi = [carry.index(k) for k in free]
     F_free = info[np.ix_(fi, fi)]
     notes = _identifiability(params, cov_c[ia, ia], prior, free, F_free)
-    rms = float(np.sqrt(np.mean((r * np.tile(data.sigma_deg, 2)) ** 2)))
+    rms = float(np.sqrt(np.mean((r[:n_xi] * np.tile(data.sigma_deg, 2)) ** 2)))
     warn = []
     if not converged:
         warn.append("the optimiser stopped before converging")
@@ -287,20 +360,23 @@ def summarize(data: DropData, theta: dict[str, float], free: list[str],
                     "model does not describe this drop")
     return FitResult(data.model.id, params, REPORTED, correlation(cov_rep), rms, data.n,
                      converged, fixed, notes, cond, s2, tau, condition(F_free), prior,
-                     dict(theta), cov, data.p_rps, tuple(free), tuple(warn))
+                     dict(theta), cov, data.p_rps, tuple(free), tuple(warn), None,
+                     dict(priors), channels)
 
 
 def reported_values(theta: dict[str, float], cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Internal (Cartesian) values and covariance to REPORTED (polar) ones, delta method."""
     T = np.zeros((len(REPORTED), len(CARRIED)))
-    for i in range(3):
+    nc = len(COEFFS)
+    for i in range(nc):
         T[i, i] = 1.0
-    vals = [theta["Cdyn"], theta["Cmalpha"], theta["CLalpha"]]
+    vals = [theta["Cdyn"], theta["Cmalpha"], theta["CLalpha"], theta["CD"]]
     for j, (xn, yn) in enumerate([ICS[0:2], ICS[2:4]]):
         x, y = theta[xn], theta[yn]
         mag = math.hypot(x, y)
         vals += [mag, math.degrees(math.atan2(y, x)) % 360.0 if mag > 0 else 0.0]
-        T[3 + 2 * j:5 + 2 * j, NAMES.index(xn):NAMES.index(xn) + 2] = polar_transform(x, y)
+        T[nc + 2 * j:nc + 2 + 2 * j, NAMES.index(xn):NAMES.index(xn) + 2] = \
+            polar_transform(x, y)
     with np.errstate(invalid="ignore"):
         C = T @ cov @ T.T
     return np.array(vals), C

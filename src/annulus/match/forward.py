@@ -7,14 +7,22 @@ so residuals taken on them have no phase wrap and stay well behaved as α_t -> 0
 Internal parameters (`NAMES`) are Cartesian so that the least-squares problem has no
 coordinate singularity at zero tilt or zero coning:
 
-- ``Cdyn``, ``Cmalpha``, ``CLalpha``: aerodynamic coefficients, per rad;
+- ``Cdyn``, ``Cmalpha``, ``CLalpha``: aerodynamic coefficients, per rad; ``CD``;
 - ``alpha0_x_deg``, ``alpha0_y_deg``: the release tilt, alpha0·(cos phase0, sin phase0);
 - ``cone_x_deg``, ``cone_y_deg``: the release coning (the K1 initial condition of Eq. (1)),
   cone·(cos cone_az, sin cone_az).
 
 The roll rate ``p_rps`` is held at its measured value, but its measurement error is carried
 through the covariance (it sets P in Eq. (1), hence the precession rate that fixes C_mα).
-Everything else (C_D, the inertias, the air) is held at the model's and the building's values.
+The inertias and the air are held at the model's (measured on the bench) and the building's.
+
+Two more observables, where the track has them:
+- the c.g.'s lateral path (the swerve: the lift turns with the precession, so the path
+  circles at the precession rate, about C_Lα alpha_t q S / (m omega²) across; it is what
+  separates C_Lα from C_dyn). Residuals per axis of (path_obs - path_sim)/σ with the best
+  straight line in time taken out (profiled): the release point's offset and any steady drift
+  (an air current, the cameras' common pose) are not the lift's;
+- the fall: C_D from the fitted terminal speed (`DropData.cd_fall`), a Gaussian on C_D.
 
 The fit integrates with a 2-ms step (`FIT_DT_S`), twice the simulator's default: the complex
 yaw differs from the 1-ms run by under 1e-6 deg, far below the measurement noise.
@@ -34,7 +42,7 @@ from annulus.physics.sixdof import SimParams, simulate
 from annulus.world.registry import Model
 from annulus.world.registry import model as lookup_model
 
-COEFFS = ("Cdyn", "Cmalpha", "CLalpha")
+COEFFS = ("Cdyn", "Cmalpha", "CLalpha", "CD")
 ICS = ("alpha0_x_deg", "alpha0_y_deg", "cone_x_deg", "cone_y_deg")
 NAMES = COEFFS + ICS
 CARRIED = NAMES + ("p_rps",)   # parameters whose uncertainty the covariance carries
@@ -42,7 +50,7 @@ FIT_DT_S = 2.0e-3
 BAD_RESIDUAL = 1e3
 # Forward-difference steps for the Jacobian: small against the parameters' own scale, large
 # against the integrator's rounding (the responses are smooth on this scale).
-STEPS = {"Cdyn": 1e-3, "Cmalpha": 1e-4, "CLalpha": 2e-3, "alpha0_x_deg": 0.01,
+STEPS = {"Cdyn": 1e-3, "Cmalpha": 1e-4, "CLalpha": 2e-3, "CD": 2e-3, "alpha0_x_deg": 0.01,
          "alpha0_y_deg": 0.01, "cone_x_deg": 0.01, "cone_y_deg": 0.01, "p_rps": 1e-3}
 REQUIRED = ("t_s", "alpha_t_deg", "phase_deg", "sigma_alpha_deg")
 
@@ -66,6 +74,16 @@ class DropData:
         Measured speed, if the track has it (used only for starting values).
     p_sigma_rps : float
         One-sigma error of `p_rps` (0: exact).
+    cg_t_s, cg_xy_ft, cg_sigma_ft : ndarray or None
+        The c.g.'s measured lateral path (x, y in B) and its 1-sigma per component.
+    cd_fall : (float, float) or None
+        C_D and its sigma from the fitted fall (`cd_from_fall`).
+    path_corr_s : float
+        Correlation time of the path's errors (fusion measures it between the cameras);
+        its residuals are whitened as AR(1) over it. 0: white.
+    path_weight : float
+        Weight of the path's residuals against the complex yaw's (set by the fit, from the
+        two channels' s² τ).
     """
 
     model: Model
@@ -75,14 +93,26 @@ class DropData:
     sigma_deg: np.ndarray
     speed_fps: np.ndarray | None = None
     p_sigma_rps: float = 0.0
+    cg_t_s: np.ndarray | None = None
+    cg_xy_ft: np.ndarray | None = None
+    cg_sigma_ft: np.ndarray | None = None
+    cd_fall: tuple[float, float] | None = None
+    path_corr_s: float = 0.0
+    path_weight: float = 1.0
 
     @property
     def n(self) -> int:
         return len(self.t_s)
 
+    @property
+    def has_path(self) -> bool:
+        return self.cg_t_s is not None and len(self.cg_t_s) >= 20
+
     @classmethod
     def from_track(cls, track: pd.DataFrame, model: str | Model, p_rps: float | None = None,
-                   p_sigma_rps: float | None = None) -> DropData:
+                   p_sigma_rps: float | None = None,
+                   cd_fall: tuple[float, float] | None = None, path: bool = True,
+                   path_corr_s: float = 0.0) -> DropData:
         """Take a fused track table (columns t_s, alpha_t_deg, phase_deg, sigma_alpha_deg,
         optionally p_rps and speed_fps). Rows with a missing or non-positive sigma are dropped.
 
@@ -111,8 +141,27 @@ class DropData:
         f = np.radians(tr["phase_deg"].to_numpy(float))
         xi = np.degrees(a) * np.exp(1j * f)
         speed = tr["speed_fps"].to_numpy(float) if "speed_fps" in tr.columns else None
+        cg = [None, None, None]
+        cols = ["t_s", "cg_x_ft", "cg_y_ft", "sigma_cg_lateral_ft"]
+        if path and all(c in track.columns for c in cols):
+            pc = track[cols].to_numpy(float)
+            pc = pc[np.all(np.isfinite(pc), axis=1) & (pc[:, 3] > 0)]
+            pc = pc[np.argsort(pc[:, 0])]
+            if len(pc) >= 20:
+                cg = [pc[:, 0], pc[:, 1:3], pc[:, 3]]
         return cls(m, float(p_rps), tr["t_s"].to_numpy(float), xi,
-                   tr["sigma_alpha_deg"].to_numpy(float), speed, float(p_sigma_rps or 0.0))
+                   tr["sigma_alpha_deg"].to_numpy(float), speed, float(p_sigma_rps or 0.0),
+                   *cg, cd_fall, float(path_corr_s) if math.isfinite(path_corr_s) else 0.0)
+
+
+def drop_data(fd, model: Model, density: float) -> DropData:
+    """A fused drop's DropData (`annulus.fuse.FusedDrop`): its track with the c.g.'s path,
+    and C_D from its fitted fall."""
+    cd = None
+    tr = fd.trajectory
+    if tr is not None and np.all(np.isfinite(tr.cov)) and tr.cov[0, 0] > 0:
+        cd = cd_from_fall(tr.vt_fps, math.sqrt(tr.cov[0, 0]), model, density)
+    return DropData.from_track(fd.table, model, cd_fall=cd)
 
 
 def polar(x: float, y: float) -> tuple[float, float]:
@@ -130,7 +179,8 @@ def sim_params(m: Model, p_rps: float, theta: dict[str, float], t_end_s: float,
     if c < 1e-7:  # below this the coning direction is numerically undefined; K1 is nil anyway
         c = 0.0
     return SimParams(m, theta.get("p_rps", p_rps), theta["Cdyn"], Cmalpha=theta["Cmalpha"],
-                     CLalpha=theta["CLalpha"], alpha0_deg=a0, phase0_deg=f0, cone_deg=c,
+                     CLalpha=theta["CLalpha"], CD=theta.get("CD"), alpha0_deg=a0,
+                     phase0_deg=f0, cone_deg=c,
                      cone_az_deg=caz, t_max_s=t_end_s + 0.05, dt_s=dt_s)
 
 
@@ -155,6 +205,57 @@ def predict(data: DropData, theta: dict[str, float]) -> np.ndarray:
     return simulate_xi(sim_params(data.model, data.p_rps, theta, data.t_s[-1]), data.t_s)
 
 
+def predict_obs(data: DropData, theta: dict[str, float]
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """Simulated ξ (deg) at the data's frame times and, if the data has it, the c.g.'s
+    lateral path (n, 2) ft at its times: one simulation."""
+    if not data.has_path:
+        return predict(data, theta), None
+    t_end = max(data.t_s[-1], data.cg_t_s[-1])
+    sp = sim_params(data.model, data.p_rps, theta, t_end)
+    try:
+        traj = simulate(sp, stop_at_net=False)
+    except (ZeroDivisionError, FloatingPointError, ValueError):
+        return (np.full(data.n, np.nan + 0j), np.full((len(data.cg_t_s), 2), np.nan))
+    _, v, R, _ = traj.states_at(data.t_s)
+    alpha, phase = attitude_angles(R, v)
+    r = traj.states_at(data.cg_t_s)[0]
+    return np.degrees(alpha) * np.exp(1j * phase), r[:, :2]
+
+
+def path_residuals(data: DropData, cg_sim: np.ndarray | None) -> np.ndarray:
+    """Weighted residuals of the c.g.'s lateral path, x then y (length 2m): (obs - sim)/σ,
+    whitened as AR(1) noise of correlation time `data.path_corr_s` (r_k - φ r_k-1, over
+    (1 - φ²)^½), with the best straight line in time taken out of each axis in that metric
+    (generalised least squares), times `data.path_weight`. Empty without a path. The errors
+    of a fused path drift over tenths of a second; weighed as independent samples they would
+    claim tens of times the information they hold."""
+    if cg_sim is None or not data.has_path:
+        return np.empty(0)
+    w = 1.0 / data.cg_sigma_ft
+    d = (data.cg_xy_ft - cg_sim) * w[:, None]
+    if not np.all(np.isfinite(d)):
+        return np.full(d.size, BAD_RESIDUAL)
+    tt = data.cg_t_s - data.cg_t_s.mean()
+    A = np.column_stack([w, w * tt])
+    if data.path_corr_s > 0:
+        phi = np.exp(-np.diff(data.cg_t_s) / data.path_corr_s)[:, None]
+        c = np.sqrt(1.0 - phi ** 2)
+
+        def white(x):
+            return np.vstack([x[:1], (x[1:] - phi * x[:-1]) / c])
+
+        d, A = white(d), white(A)
+    coef, *_ = np.linalg.lstsq(A, d, rcond=None)
+    return (data.path_weight * (d - A @ coef)).T.reshape(-1)
+
+
+def all_residuals(data: DropData, theta: dict[str, float]) -> np.ndarray:
+    """The complex yaw's residuals (`residuals`) followed by the path's (`path_residuals`)."""
+    xi, cg = predict_obs(data, theta)
+    return np.concatenate([residuals(data, xi), path_residuals(data, cg)])
+
+
 def residuals(data: DropData, xi_sim: np.ndarray) -> np.ndarray:
     """Weighted residuals [Re, Im] of (ξ_obs - ξ_sim)/σ, length 2n (`BAD_RESIDUAL` where the
     simulation failed, so the optimiser rejects the step)."""
@@ -168,13 +269,20 @@ def jacobian(data: DropData, theta: dict[str, float], free: list[str],
     """Forward-difference Jacobian of `residuals` with respect to the `free` parameters.
     Returns (r0, J) with J of shape (2n, len(free))."""
     if r0 is None:
-        r0 = residuals(data, predict(data, theta))
+        r0 = all_residuals(data, theta)
     J = np.empty((len(r0), len(free)))
     for j, name in enumerate(free):
         th = dict(theta)
-        th[name] += STEPS[name]
-        J[:, j] = (residuals(data, predict(data, th)) - r0) / STEPS[name]
+        th[name] = th.get(name, data.model.CD if name == "CD" else 0.0) + STEPS[name]
+        J[:, j] = (all_residuals(data, th) - r0) / STEPS[name]
     return r0, J
+
+
+def cd_from_fall(vt_fps: float, sigma_vt_fps: float, model: Model, density: float
+                 ) -> tuple[float, float]:
+    """C_D (and its sigma) from the fall's fitted terminal speed: V_t² = 2 W / (ρ S C_D)."""
+    cd = 2.0 * model.weight_lb / (density * model.area_ft2 * vt_fps ** 2)
+    return cd, 2.0 * cd * sigma_vt_fps / vt_fps
 
 
 def solve_ics(data: DropData, coeffs: dict[str, float], nutation: bool = True

@@ -1,4 +1,4 @@
-"""A least-squares problem over one drop: which parameters are free, the prior, and the
+"""A least-squares problem over one drop: which parameters are free, the priors, and the
 residual and Jacobian functions that scipy.optimize.least_squares calls."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from annulus.match.forward import NAMES, DropData, jacobian, predict, residuals
+from annulus.match.forward import NAMES, DropData, all_residuals, jacobian
 
 # x_scale for the optimiser: a typical change of each parameter during a fit.
-SCALE = {"Cdyn": 0.01, "Cmalpha": 0.002, "CLalpha": 0.05, "alpha0_x_deg": 0.5,
+SCALE = {"Cdyn": 0.01, "Cmalpha": 0.002, "CLalpha": 0.05, "CD": 0.01, "alpha0_x_deg": 0.5,
          "alpha0_y_deg": 0.5, "cone_x_deg": 0.5, "cone_y_deg": 0.5}
 
 
@@ -19,15 +19,16 @@ SCALE = {"Cdyn": 0.01, "Cmalpha": 0.002, "CLalpha": 0.05, "alpha0_x_deg": 0.5,
 class Problem:
     """Residuals of one drop over the `free` parameters; the others keep their `theta` values.
 
-    A Gaussian prior (mean, sigma) on C_Lα adds the residual (C_Lα - mean)/sigma when C_Lα is
-    free. The last residual vector and Jacobian are cached, since least_squares asks for the
-    residuals and then the Jacobian at the same point.
+    `prior` holds Gaussian priors {name: (mean, sigma)} (a bare (mean, sigma) is C_Lα's);
+    each free parameter with one adds the residual (value - mean)/sigma. The last residual
+    vector and Jacobian are cached, since least_squares asks for the residuals and then the
+    Jacobian at the same point.
     """
 
     data: DropData
     theta: dict[str, float]
     free: list[str]
-    prior: tuple[float, float] | None = None
+    prior: dict[str, tuple[float, float]] | tuple[float, float] | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
@@ -35,10 +36,17 @@ class Problem:
         if unknown:
             raise ValueError(f"unknown parameters {sorted(unknown)}")
         self.theta = dict(self.theta)
+        if self.prior is None:
+            self.prior = {}
+        elif isinstance(self.prior, tuple):
+            self.prior = {"CLalpha": self.prior}
 
     @property
     def has_prior(self) -> bool:
-        return self.prior is not None and "CLalpha" in self.free
+        return any(k in self.free for k in self.prior)
+
+    def _priored(self) -> list[str]:
+        return [k for k in self.free if k in self.prior]
 
     def x0(self) -> np.ndarray:
         return np.array([self.theta[k] for k in self.free])
@@ -51,26 +59,22 @@ class Problem:
     def data_residuals(self, x: np.ndarray) -> np.ndarray:
         key = x.tobytes()
         if self._cache.get("key") != key:
-            self._cache = {"key": key, "r": residuals(self.data, predict(self.data,
-                                                                        self.unpack(x)))}
+            self._cache = {"key": key, "r": all_residuals(self.data, self.unpack(x))}
         return self._cache["r"]
 
     def _prior_rows(self, x: np.ndarray) -> np.ndarray:
-        if not self.has_prior:
-            return np.empty(0)
-        mu, sig = self.prior
-        return np.array([(x[self.free.index("CLalpha")] - mu) / sig])
+        return np.array([(x[self.free.index(k)] - self.prior[k][0]) / self.prior[k][1]
+                         for k in self._priored()])
 
     def fun(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([self.data_residuals(x), self._prior_rows(x)])
 
     def jac(self, x: np.ndarray) -> np.ndarray:
         _, J = jacobian(self.data, self.unpack(x), self.free, self.data_residuals(x))
-        if self.has_prior:
-            row = np.zeros((1, len(self.free)))
-            row[0, self.free.index("CLalpha")] = 1.0 / self.prior[1]
-            J = np.vstack([J, row])
-        return J
+        rows = np.zeros((len(self._priored()), len(self.free)))
+        for i, k in enumerate(self._priored()):
+            rows[i, self.free.index(k)] = 1.0 / self.prior[k][1]
+        return np.vstack([J, rows])
 
     def chi2(self, x: np.ndarray) -> tuple[float, float]:
         """(data chi-square, prior chi-square) at x."""

@@ -11,7 +11,7 @@ parabola of curvature 1/σ² and its Δ = 1 interval is the 1-sigma interval.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -67,7 +67,10 @@ def profile_cdyn(data: DropData, fit, span_sigma: float = 3.0, n: int = 9,
         iterations suffice).
     """
     free = [k for k in fit.free if k != "Cdyn"]
-    prior = fit.clalpha_prior
+    prior = fit.priors or fit.clalpha_prior
+    w = fit.channels.get("lateral_path", {}).get("weight")
+    if w:
+        data = replace(data, path_weight=w)
     c0, s0 = fit.theta["Cdyn"], fit.sigma("Cdyn")
     cov = fit.cov_internal
     ic = CARRIED.index("Cdyn")

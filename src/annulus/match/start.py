@@ -79,7 +79,8 @@ def start_values(data: DropData, clalpha: float, nutation: bool = True,
     cma = cmalpha_from_precession(m, 2 * np.pi * data.p_rps, -rate / V, V)
     if not (-2.0 < cma < -0.005):
         cma = m.Cmalpha
-    coeffs = {"Cmalpha": cma, "CLalpha": clalpha}
+    coeffs = {"Cmalpha": cma, "CLalpha": clalpha,
+              "CD": data.cd_fall[0] if data.cd_fall is not None else m.CD}
     grid = np.array(CDYN_GRID)
     chi = np.array([solve_ics(data, dict(coeffs, Cdyn=c), nutation)[1] for c in grid])
     coeffs["Cdyn"] = _vertex(grid, chi)

@@ -41,7 +41,8 @@ def synthetic_track(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
                     corr_time_s: float = 0.0, t0_s: float = 1.5, fps: float = 100.0,
                     t_four_s: float = 2.0, p_noise_rps: float = 0.005,
                     roll_noise_deg: float = 0.5, speed_noise_fps: float = 0.2,
-                    pos_noise_ft: float = 0.02) -> pd.DataFrame:
+                    pos_noise_ft: float = 0.02, path_noise_ft: float | None = None,
+                    path_corr_s: float = 0.3) -> pd.DataFrame:
     """A fused track of the simulated drop `sp` with measurement noise.
 
     Parameters
@@ -57,6 +58,10 @@ def synthetic_track(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
         First frame time after release and frame rate; frames run to the net.
     t_four_s : float
         Time from which four cameras see the model (two before).
+    path_noise_ft, path_corr_s : float
+        With a path noise, the fused c.g.'s lateral path too (cg_x_ft, cg_y_ft,
+        sigma_cg_lateral_ft): AR(1) noise of this sigma per axis, correlated over
+        path_corr_s (the cameras' slow errors; measured about 0.0003 ft and 0.3-1 s).
 
     Returns
     -------
@@ -73,6 +78,12 @@ def synthetic_track(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
     xi = ob["alpha_t_deg"].to_numpy() * np.exp(1j * np.radians(ob["phase_deg"].to_numpy()))
     xi = xi + e[0] + 1j * e[1]
     pos = rng.standard_normal((3, n)) * pos_noise_ft
+    path = {}
+    if path_noise_ft is not None:
+        r = traj.states_at(t)[0]
+        ep = ar1_noise(rng, n, path_corr_s * fps, size=2) * path_noise_ft
+        path = {"cg_x_ft": r[:, 0] + ep[0], "cg_y_ft": r[:, 1] + ep[1],
+                "sigma_cg_lateral_ft": np.full(n, path_noise_ft)}
     return pd.DataFrame({
         "t_s": t,
         "x_ft": ob["x_ft"].to_numpy() + pos[0],
@@ -85,5 +96,13 @@ def synthetic_track(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
         "roll_deg": (ob["roll_deg"].to_numpy() + roll_noise_deg * rng.standard_normal(n)
                      + 180.0) % 360.0 - 180.0,
         "p_rps": ob["p_rps"].to_numpy() + p_noise_rps * rng.standard_normal(n),
-        "n_cameras": ncam,
-    }, columns=list(COLUMNS))
+        "n_cameras": ncam, **path,
+    }, columns=list(COLUMNS) + list(path))
+
+
+def fall_cd(sp: SimParams, rng: np.random.Generator, rel_sigma: float = 0.004
+            ) -> tuple[float, float]:
+    """C_D as the fall would measure it (`forward.cd_from_fall`): the truth's with a relative
+    error of rel_sigma (twice the terminal speed's: 0.2 % measured), and that sigma."""
+    cd = sp.coeff("CD")
+    return cd * (1.0 + rel_sigma * rng.standard_normal()), cd * rel_sigma

@@ -67,9 +67,31 @@ def to_mean_gate(raw: pd.DataFrame, principal_point) -> pd.DataFrame:
         if fix[k]:
             c = _unweave_top(c, tuple(dw[k]), principal_point)
         moved.append(_unweave_top(c, ref, principal_point))
-    out = raw.assign(**{k: [m[k] for m in moved] for k in keys})
+    out = raw.assign(**{k: [m[k] for m in moved] for k in keys},
+                     sigma_gate_px=_mean_sigma(fr[have], w[have, :2]))
     out.loc[fix, cols] = wi[fix]
     return out
+
+
+def _mean_sigma(frames: np.ndarray, w: np.ndarray) -> float:
+    """1-sigma (px, per axis) of the weave's mean over the frames measured: the standard
+    error of a mean of correlated samples, std (tau / n)^½, with tau the lag (frames) at
+    which the weave's autocorrelation first falls to zero. A clip's every position carries
+    this one offset; over a short scan it is a tenth of a pixel and more."""
+    o = np.argsort(frames)
+    x = w[o] - w[o].mean(axis=0)
+    n = len(x)
+    if n < 20:
+        return float("nan")
+    var = float(np.mean(x ** 2))
+    if var <= 0:
+        return 0.0
+    tau = 1
+    for k in range(1, n // 2):
+        if float(np.mean(x[:-k] * x[k:])) / var <= 0:
+            break
+        tau = k + 1
+    return float(np.sqrt(var / 2 * tau / n))
 
 
 def _weave_outliers(frames: np.ndarray, w: np.ndarray, have: np.ndarray,

@@ -34,7 +34,7 @@ COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_de
            "phase_light_deg", "phase_ellipse_deg", "sigma_light_deg", "sigma_ellipse_deg",
            # the circle's centre in the picture and the c.g. in B, with their sigmas
            "sigma_phase_deg", "base_u_px", "base_v_px", "sigma_base_px", "cg_x_ft", "cg_y_ft",
-           "cg_z_ft", "sigma_cg_lateral_ft"]
+           "cg_z_ft", "sigma_cg_lateral_ft", "sigma_gate_px"]
 STATUSES = ("ok", "partial", "no_model", "no_light", "damaged", "release_segment")
 
 
