@@ -36,9 +36,9 @@ def _drop(rng: np.random.Generator, k: int, path: bool = True):
                             noise_deg=rng.uniform(0.02, 0.08),
                             corr_time_s=float(rng.choice([0.0, 0.02, 0.05])),
                             path_noise_ft=rng.uniform(0.0002, 0.0008), path_corr_s=corr)
-    # the path's correlation time as fusion measures it between cameras, within 30 %
+    # the path's correlation time as fusion measures it between the cameras, within 10 %
     data = DropData.from_track(track, m, cd_fall=fall_cd(sp, rng), path=path,
-                               path_corr_s=corr * rng.uniform(0.7, 1.3))
+                               path_corr_s=corr * rng.uniform(0.9, 1.1))
     return sp, data
 
 

@@ -138,3 +138,37 @@ def calibrate_tracks(top: dict[str, ClipTrack], grid: np.ndarray,
         out[p] = replace(top[p], table=tab.drop(columns="sigma_base_ft"))
     return out, factors
 
+
+
+def correlation_time_s(top: dict[str, ClipTrack], grid: np.ndarray) -> float:
+    """Correlation time (s) of the cameras' c.g. errors: the lag at which the
+    autocorrelation of two cameras' difference on the grid first falls to 1/e, median over
+    the pairs (the difference holds no motion, only the two errors). NaN with fewer than
+    two cameras."""
+    series = {}
+    for p, ct in top.items():
+        tab = ct.table
+        if "cg_x_ft" not in tab:
+            continue
+        d = tab[(tab.status == "ok") & np.isfinite(tab.t_s)].sort_values("t_s")
+        if len(d) >= 20:
+            series[p] = _on_grid(d.t_s.to_numpy(float), _series(d, "cg"), grid)
+    out = []
+    names = list(series)
+    dt = float(np.median(np.diff(grid))) if len(grid) > 1 else 0.01
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            x = series[a] - series[b]
+            ok = np.all(np.isfinite(x), axis=1)
+            x = x[ok] - x[ok].mean(axis=0)
+            n = len(x)
+            if n < 50:
+                continue
+            var = float(np.mean(x ** 2))
+            lag = n // 2
+            for k in range(1, n // 2):
+                if float(np.mean(x[:-k] * x[k:])) / var <= np.exp(-1.0):
+                    lag = k
+                    break
+            out.append(lag * dt)
+    return float(np.median(out)) if out else float("nan")

@@ -69,6 +69,9 @@ class FusedDrop:
     used : dict
         Which cameras each product used.
     notes : tuple of str
+    cg_corr_s : float
+        Correlation time (s) of the c.g. path's errors, measured between the cameras
+        (`fuse.calibrate.correlation_time_s`); the fit whitens the path's residuals over it.
     """
 
     table: pd.DataFrame
@@ -79,6 +82,7 @@ class FusedDrop:
     paper: PaperQuantities | None
     used: dict[str, list[str]]
     notes: tuple[str, ...] = field(default=())
+    cg_corr_s: float = float("nan")
 
 
 def _clock_report(ct: ClipTrack) -> dict:
@@ -176,7 +180,8 @@ def fuse_tracks(tracks: dict[str, ClipTrack], model: Model, release_height_ft: f
             notes.append(f"{p}: {b.reason}")
     cams = dict(top)
     cams.update(side_tracks)
-    return FusedDrop(table, traj, cams, stations, bias, paper, used, tuple(notes))
+    return FusedDrop(table, traj, cams, stations, bias, paper, used, tuple(notes),
+                     ts["cg_corr_s"] if ts is not None else float("nan"))
 
 
 def fuse_drop(manifest_path: str | Path, workers: int = 1, progress: bool = False,

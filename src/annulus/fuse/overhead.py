@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from annulus.fuse.axes import axis_of, camera_samples, local_fit, noise_scale
-from annulus.fuse.calibrate import calibrate_tracks
+from annulus.fuse.calibrate import calibrate_tracks, correlation_time_s
 from annulus.fuse.consensus import check_cameras, combine, error_scales
 from annulus.fuse.trajectory import TrajectoryFit
 from annulus.track.run import ClipTrack
@@ -139,7 +139,8 @@ def overhead_stage(top: dict[str, ClipTrack], model: Model, notes: list):
     # +-PATH_HALF_S would carry its smoothing's bias), each by its calibrated sigma
     CG, SCG, _ = combine(cg_cams, cg_sigs)
     return {"samples": samples, "grid": grid, "tilts": tilts, "sigs": sigs, "eff_sigs": eff,
-            "scales": scales, "kept": kept, "tracks": top, "sigma_factors": factors, "bias": bias, "tilt": A_f, "sigma_tilt": S_f, "n_used": n_used,
+            "scales": scales, "kept": kept, "tracks": top, "sigma_factors": factors,
+            "cg_corr_s": correlation_time_s({p: top[p] for p in kept}, grid), "bias": bias, "tilt": A_f, "sigma_tilt": S_f, "n_used": n_used,
             "lateral": L, "sigma_lateral": SL[:, 0], "v_lateral": VL, "cg": CG,
             "sigma_cg": SCG,
             "sigma_v_lateral": SVL[:, 0]}

@@ -161,7 +161,8 @@ def drop_data(fd, model: Model, density: float) -> DropData:
     tr = fd.trajectory
     if tr is not None and np.all(np.isfinite(tr.cov)) and tr.cov[0, 0] > 0:
         cd = cd_from_fall(tr.vt_fps, math.sqrt(tr.cov[0, 0]), model, density)
-    return DropData.from_track(fd.table, model, cd_fall=cd)
+    return DropData.from_track(fd.table, model, cd_fall=cd,
+                               path_corr_s=getattr(fd, "cg_corr_s", 0.0))
 
 
 def polar(x: float, y: float) -> tuple[float, float]:
