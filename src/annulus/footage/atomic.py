@@ -1,5 +1,6 @@
 """Atomic output: write to a temporary file beside the target, then rename over it, so an
-interrupted run never leaves a half-written result."""
+interrupted run never leaves a half-written result. The file gets the mode a plain open()
+would give it (0666 less the umask: 0644 under umask 022), not mkstemp's private 0600."""
 
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
     except OSError as e:
         raise _named(e, path) from None
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -41,6 +43,21 @@ def write_bytes(path: str | Path, data: bytes) -> Path:
             raise _named(e, path) from None
         raise
     return path
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the OS says it (Linux's
+    /proc/self/status; elsewhere set and restored at once)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _named(e: OSError, path: Path) -> OSError:
