@@ -1,5 +1,8 @@
-"""Figures of one drop (and of a campaign), as PNG, each with a sentence saying what it shows.
+"""Figures of one drop (and of a campaign), as PNG and PDF, each with a sentence saying what it
+shows.
 
+- the verdict: the model that describes the drop against the data, the rejected baseline
+  beside it (report.md's first figure);
 - alpha_t against time to impact, measured points with simulated curves (Jaffe 1971 Figs. 5-7);
 - the alpha-beta motion (Fig. 2);
 - residuals of the best fit and their spectrum with signed frequency, the body's own
@@ -23,29 +26,66 @@ from annulus.footage.atomic import write_bytes
 
 
 def _save(fig, path: Path) -> Path:
+    """The figure as PNG at `path` and as PDF beside it (same name, .pdf); no time stamps in
+    either, so a re-run writes the same bytes."""
     import io
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    png, pdf = io.BytesIO(), io.BytesIO()
+    fig.savefig(png, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
+    fig.savefig(pdf, format="pdf", bbox_inches="tight",
+                metadata={"CreationDate": None, "Creator": None, "Producer": None})
     plt.close(fig)
-    return write_bytes(path, buf.getvalue())
+    write_bytes(Path(path).with_suffix(".pdf"), pdf.getvalue())
+    return write_bytes(path, png.getvalue())
 
 
-def alpha_vs_impact(curves: pd.DataFrame, path: Path) -> tuple[Path, str]:
+def verdict_figure(t: np.ndarray, xi_obs: np.ndarray, sigma: np.ndarray, xi_model: np.ndarray,
+                   label: str, xi_rejected: np.ndarray | None, headline: str, path: Path
+                   ) -> tuple[Path, str]:
+    """alpha_t = |xi| of the data, of the model that describes the drop and (when it was
+    rejected) of the baseline, over the data's own time span."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    ax.errorbar(t, np.abs(xi_obs), yerr=sigma, fmt=".", ms=2, lw=0.4, color="0.35",
+                label="measured (fused)", zorder=1)
+    if xi_rejected is not None:
+        ax.plot(t, np.abs(xi_rejected), lw=1.0, ls="--", color="0.55",
+                label="baseline 6-DOF fit (rejected)", zorder=2)
+    ax.plot(t, np.abs(xi_model), lw=1.8, color="tab:red", label=label, zorder=3)
+    ax.set_xlim(float(np.min(t)), float(np.max(t)))
+    ax.set_xlabel("time since release (s)")
+    ax.set_ylabel("total angle of attack alpha_t (deg)")
+    ax.set_title(headline, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    text = (f"The verdict's model ({label}, red) against the fused alpha_t over the measured "
+            "span" + ("; dashed, the baseline 6-DOF fit the verdict rejects." if
+                      xi_rejected is not None else "."))
+    return _save(fig, path), text
+
+
+def alpha_vs_impact(curves: pd.DataFrame, path: Path, rejected: bool = False
+                    ) -> tuple[Path, str]:
+    """The curves over the data's span only (a simulation run back before the first sample
+    says nothing the data can check)."""
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     data = curves[curves.curve == "data"]
+    lo, hi = data.t_to_impact_s.min(), data.t_to_impact_s.max()
     ax.errorbar(data.t_to_impact_s, data.alpha_t_deg, yerr=data.sigma_alpha_deg, fmt=".",
                 ms=2, lw=0.5, color="0.2", label="measured (fused)", zorder=1)
-    for name, g in curves[curves.curve != "data"].groupby("curve", sort=False):
+    sims = curves[(curves.curve != "data") & curves.t_to_impact_s.between(lo, hi)]
+    for name, g in sims.groupby("curve", sort=False):
+        what = ("baseline fit" + (" (rejected)" if rejected else "") if name == "fit"
+                else f"bracket, {name}")
         ax.plot(g.t_to_impact_s, g.alpha_t_deg, lw=2.0 if name == "fit" else 1.2,
-                ls="-" if name == "fit" else "--", label=f"6-DOF, {name}")
+                ls="-" if name == "fit" else "--", label=f"6-DOF {what}")
     ax.invert_xaxis()
     ax.set_xlabel("time to impact (s)")
     ax.set_ylabel("total angle of attack alpha_t (deg)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     text = ("alpha_t against time to impact, as in the paper's Figs. 5-7: the fused measurement "
-            "with the best-fit 6-DOF and the paper's bracket of constant C_dyn.")
+            "with the baseline 6-DOF's best fit and the paper's bracket of constant C_dyn"
+            + (" (the baseline is rejected: see the verdict)." if rejected else "."))
     return _save(fig, path), text
 
 

@@ -1,0 +1,177 @@
+"""One drop's results as files: fit.json and diagnosis.json with their metadata, the figures
+and report.md, which opens with the verdict (`annulus.report.verdict`) and its figure (the
+model that describes the drop against the data, the rejected baseline beside it).
+
+Every JSON document of a drop starts with `metadata`: drop id, model, annulus's version, the
+schema version and the inputs' digest (`inputs_digest`). docs/outputs.md lists every key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from annulus.footage.atomic import write_text
+from annulus.report.verdict import Verdict, of_results
+
+SCHEMA_VERSION = 1
+BASELINE = "baseline 6-DOF (WORLD.md's model, no effect)"
+
+
+def json_text(obj) -> str:
+    """JSON as annulus writes it: indented, non-finite numbers as null, numpy scalars plain."""
+    def clean(x):
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if isinstance(x, np.generic):
+            return clean(x.item())
+        return x
+    return json.dumps(clean(obj), indent=2, default=float) + "\n"
+
+
+def inputs_digest(manifest, memo_dir: Path | None = None) -> str:
+    """SHA-256 of what a drop's results are computed from: the manifest's fields (not its
+    path) and every clip's content (`annulus.cache.store.clip_digest`: frames and sidecar);
+    a clip folder that is missing counts as missing. The same drop copied elsewhere has the
+    same digest; a changed frame changes it."""
+    import dataclasses
+
+    from annulus.cache.store import clip_digest, key_of
+
+    clips = {rel: (clip_digest(folder, memo_dir) if folder.is_dir() else "missing")
+             for rel, folder in sorted(manifest.clip_dirs().items())}
+    return key_of({"manifest": dataclasses.replace(manifest, path=None), "clips": clips})
+
+
+def metadata(drop: str, model: str, digest: str | None) -> dict:
+    """The keys every drop JSON document starts with."""
+    from annulus import __version__
+
+    return {"drop": drop, "model": model, "annulus_version": __version__,
+            "schema_version": SCHEMA_VERSION, "inputs_digest": digest}
+
+
+def fit_document(fit, meta: dict) -> dict:
+    """fit.json: the metadata, what this fit is, then `FitResult.to_json()`."""
+    return {**meta, "fit": BASELINE + ": the answer only when diagnosis.json names no cause",
+            **{k: v for k, v in fit.to_json().items() if k != "model"}}
+
+
+def diagnosis_document(diag, meta: dict, verdict: Verdict) -> dict:
+    """diagnosis.json: the metadata, the verdict, then `Diagnosis.to_json()`."""
+    return {**meta, "verdict": verdict.to_json(), **diag.to_json()}
+
+
+def describing_curves(fit, data, diag):
+    """(xi of the model that describes the drop, its label, the rejected baseline's xi or
+    None), complex deg at the data's samples."""
+    from annulus.diagnose.xifit import model_xi
+    from annulus.match.forward import predict
+
+    base = predict(data, fit.theta)
+    ext = diag.extended
+    if diag.named_cause != "none" and ext is not None and diag.input is not None:
+        f = ext.fit or diag.baseline
+        inp = diag.input
+        xi = model_xi(inp, f.theta, f.ext)
+        # at the fit's own samples (the diagnosis's input may hold a subset)
+        xi = np.interp(data.t_s, inp.data.t_s, xi.real) + 1j * np.interp(
+            data.t_s, inp.data.t_s, xi.imag)
+        return xi, f"extended model: baseline + {ext.effect}", base
+    return base, "baseline 6-DOF fit", None
+
+
+def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
+                       digest: str | None, curves=None) -> Verdict:
+    """fit.json, diagnosis.json, the figures and report.md of one drop in `out`; returns the
+    verdict (what the console prints last)."""
+    from annulus.diagnose.residuals import body_lines_hz
+    from annulus.match import bracket_curves
+    from annulus.match.forward import predict
+    from annulus.report import figures
+
+    v = of_results(fit, diag, m.id)
+    meta = metadata(m.id, m.model.id, digest)
+    write_text(out / "diagnosis.json", json_text(diagnosis_document(diag, meta, v)))
+    write_text(out / "fit.json", json_text(fit_document(fit, meta)))
+    if curves is None:
+        curves = bracket_curves(fit, data)
+    xi_model, label, xi_rejected = describing_curves(fit, data, diag)
+    resid = data.xi_deg - predict(data, fit.theta)
+    first = figures.verdict_figure(data.t_s, data.xi_deg, data.sigma_deg, xi_model, label,
+                                   xi_rejected, v.headline(), out / "verdict.png")
+    figs = [figures.alpha_vs_impact(curves, out / "alpha_vs_impact.png",
+                                    rejected=v.baseline_failed),
+            figures.alpha_beta(fd.table, out / "alpha_beta.png"),
+            figures.residuals(data.t_s, resid, body_lines_hz(m.model, fit.p_rps, speed_fps),
+                              out / "residuals.png")]
+    lines = [f"# Drop {m.id}: {m.model.id} ({m.model.shape})", "", *v.markdown(),
+             f"![{first[0].stem}]({first[0].name})", "", first[1], ""]
+    cd, cm = fit.params["Cdyn"], fit.params["Cmalpha"]
+    status = "rejected: see the verdict" if v.baseline_failed else "the answer"
+    lines += [f"## The {BASELINE} ({status})", "",
+              f"Roll rate {fit.p_rps:.3f} rps (nominal {m.nominal_roll_rps}).",
+              (f"Baseline C_dyn = {cd.value:.4f} +- {cd.sigma:.4f}, baseline C_malpha = "
+               f"{cm.value:.4f} +- {cm.sigma:.4f}; residual RMS {fit.rms_deg:.3f} deg over "
+               f"{fit.n} samples{'' if fit.converged else ' (fit did not converge)'}."), ""]
+    lines += [f"**Warning:** {w}." for w in fit.warnings]
+    lines += [f"Not identifiable: {k} ({v_})." for k, v_ in fit.not_identifiable.items()]
+    lines += [""]
+    if fd.paper is not None:
+        lines += ["Paper quantities: " + ", ".join(
+            f"{k} {v_:.4g}" for k, v_ in fd.paper.as_dict().items()
+            if isinstance(v_, (int, float)) and math.isfinite(v_)), ""]
+    flagged = [p for p, b in fd.bias.items() if isinstance(b, dict) and b.get("flagged")]
+    lines += [f"Cameras used: {', '.join(fd.cameras)}; flagged: {', '.join(flagged) or 'none'}.",
+              ""]
+    lines += [f"Notes: {n}" for n in fd.notes] + [""]
+    for path, text in figs:
+        lines += [f"![{path.stem}]({path.name})", "", text, ""]
+    lines += diagnosis_section(diag, m.model, speed_fps, out)
+    write_text(out / "report.md", "\n".join(lines))
+    return v
+
+
+def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
+    """report.md's diagnosis: the named cause, the evidence, the gain, the candidates, and
+    the figure of both models against the measurement."""
+    from annulus.diagnose.residuals import body_lines_hz
+    from annulus.diagnose.xifit import model_xi
+    from annulus.report import figures
+
+    j = diag.to_json()
+    inp, b = diag.input, diag.baseline
+    xb = model_xi(inp, b.theta, b.ext)
+    xe = None
+    if diag.extended is not None and diag.extended.fit is not None:
+        xe = model_xi(inp, diag.extended.fit.theta, diag.extended.fit.ext)
+    lines_hz = body_lines_hz(model, inp.data.p_rps, V)
+    path, text = figures.diagnosis(inp.data.t_s, inp.data.xi_deg, xb, xe, diag.named_cause,
+                                   lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
+    out_lines = ["## Discrepancy diagnosis", "", f"Named cause: **{diag.named_cause}**.", "",
+                 j["evidence"], ""]
+    if j["gain"]:
+        g, e, bb = j["gain"], j["extended"], j["baseline"]
+        out_lines += [
+            f"| | baseline | extended ({e['effect']}) |", "|---|---|---|",
+            f"| residual RMS (deg) | {bb['rms_deg']:.3f} | {e['rms_deg']:.3f} |",
+            f"| noise floor (deg) | {j['noise_floor_deg']:.3f} | {j['noise_floor_deg']:.3f} |",
+            (f"| C_dyn | {bb['C_dyn']:.4f} +- {bb['C_dyn_sigma']:.4f} | "
+             f"{e['C_dyn']:.4f} +- {e['C_dyn_sigma']:.4f} |"),
+            f"| C_malpha | {bb['C_malpha']:.4f} | {e['C_malpha']:.4f} |", "",
+            f"Gain: RMS ratio {g['rms_ratio']:.3f}, delta BIC {g['delta_bic']:.0f}. "
+            "Effect parameters: " + ", ".join(
+                f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                for k, v in e["params"].items() if v is not None) + ".", ""]
+    out_lines += ["Candidates (delta BIC over the baseline): " + ", ".join(
+        f"{c['effect']} {c['delta_bic']:.1f}" for c in j["candidates"]
+        if c["delta_bic"] is not None) + ".", ""]
+    out_lines += [f"![{path.stem}]({path.name})", "", text, ""]
+    return out_lines
