@@ -6,11 +6,39 @@ path and the OS's reason, and also exit 2. Outputs are written atomically
 
 from __future__ import annotations
 
+import argparse
 import functools
 import sys
 from collections.abc import Callable
 
 from annulus.errors import InputError
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are InputErrors (one line, exit 2)."""
+
+    def error(self, message: str):
+        raise InputError(message)
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """--help with every option's default (where it has one) and the description and
+    example as written."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, [], argparse.SUPPRESS) or action.required:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def make_parser(prog: str, description: str, example: str) -> Parser:
+    """A command's parser: `--version`, defaults in --help and one example after it."""
+    from annulus import __version__
+
+    p = Parser(prog=prog, description=description.strip(), formatter_class=_Formatter,
+               epilog=f"example:\n  {example}")
+    p.add_argument("--version", action="version", version=f"{prog} (annulus) {__version__}")
+    return p
 
 
 def _one_line(text: str) -> str:

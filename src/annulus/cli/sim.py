@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from annulus.cli.common import guarded
+from annulus.cli.common import guarded, make_parser
 from annulus.errors import InputError
 from annulus.physics.effects import EFFECTS, apply_effect
 from annulus.physics.observables import observables
@@ -15,11 +15,6 @@ from annulus.physics.sixdof import SimParams, simulate
 from annulus.world.registry import model
 
 COLUMNS = ["t_s", "z_ft", "speed_fps", "alpha_t_deg", "phase_deg", "p_rps"]
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2
-        raise InputError(message)
 
 
 def parse_effect_params(items: list[str]) -> dict[str, float]:
@@ -36,17 +31,20 @@ def parse_effect_params(items: list[str]) -> dict[str, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="annulus-sim", description=__doc__)
+    p = make_parser("annulus-sim", __doc__,
+                    "annulus-sim --model model3 --roll-rps 1.32 --cdyn -0.10 > drop.csv")
     p.add_argument("--model", required=True, help="model id from the models table")
     p.add_argument("--roll-rps", type=float, required=True, help="roll rate, rev/s")
     p.add_argument("--cdyn", type=float, required=True, help="dynamic stability coefficient")
-    p.add_argument("--cmalpha", type=float, help="default: the model's")
-    p.add_argument("--clalpha", type=float, help="default: the model's")
+    p.add_argument("--cmalpha", type=float, help="none: the model's")
+    p.add_argument("--clalpha", type=float, help="none: the model's")
     p.add_argument("--alpha0-deg", type=float, default=4.0,
-                   help="nose tilt from the vertical at release (default 4)")
-    p.add_argument("--phase0-deg", type=float, default=0.0)
-    p.add_argument("--effect", choices=sorted(EFFECTS), default="none")
-    p.add_argument("--effect-param", action="append", default=[], metavar="KEY=VALUE")
+                   help="nose tilt from the vertical at release")
+    p.add_argument("--phase0-deg", type=float, default=0.0, help="tilt's phase at release")
+    p.add_argument("--effect", choices=sorted(EFFECTS), default="none",
+                   help="an effect outside the baseline model")
+    p.add_argument("--effect-param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter of --effect (repeatable)")
     return p
 
 

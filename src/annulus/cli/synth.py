@@ -12,15 +12,10 @@ import math
 import sys
 import time
 
-from annulus.cli.common import guarded
+from annulus.cli.common import guarded, make_parser
 from annulus.errors import InputError
 from annulus.synth.description import load_description
 from annulus.synth.drop import default_workers, plan_drop, render_drop
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2
-        raise InputError(message)
 
 
 def parse_window(text: str) -> tuple[float, float]:
@@ -36,15 +31,16 @@ def parse_window(text: str) -> tuple[float, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="annulus-synth", description=__doc__.split("\n\n")[0],
-                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = make_parser("annulus-synth", __doc__,
+                    "annulus-synth pipelines/drop16.toml --out out/quick --cameras mitchel10 "
+                    "--window 3:5")
     p.add_argument("description", help="drop description TOML (pipelines/*.toml)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--cameras", help="comma-separated camera profiles (default: all six)")
+    p.add_argument("--cameras", help="comma-separated camera profiles (none: all six)")
     p.add_argument("--window", help="render only the data-segment frames stamped in "
                    "[T0, T1] s after release (the release segment is always rendered)")
     p.add_argument("--workers", type=int, default=default_workers(),
-                   help="worker processes (default %(default)s)")
+                   help="worker processes")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     return p
 

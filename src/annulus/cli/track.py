@@ -8,7 +8,7 @@ import io
 import sys
 from pathlib import Path
 
-from annulus.cli.common import guarded
+from annulus.cli.common import guarded, make_parser
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
 from annulus.footage.manifest import read_manifest
@@ -17,20 +17,16 @@ from annulus.world.fields import load_toml
 from annulus.world.registry import Model, camera_profiles, model
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise InputError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="annulus-track", description=__doc__)
+    p = make_parser("annulus-track", __doc__,
+                    "annulus-track out/demo/clips/mitchel10 --camera mitchel10 --out m10.csv")
     p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif + camera.toml) or video")
     p.add_argument("--camera", choices=sorted(camera_profiles()),
                    help="camera profile; checked against the clip's camera.toml")
-    p.add_argument("--model", help="model id (default: from the drop manifest naming the clip)")
-    p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--model", help="model id (none: from the drop manifest naming the clip)")
+    p.add_argument("--out", help="CSV file (none: stdout)")
     p.add_argument("--rerun", metavar="RRD", help="write a rerun recording")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
     return p
 
 
