@@ -29,8 +29,10 @@ def short_drop(tmp_path_factory):
 
 
 OUTPUTS = ("tracks/mitchel10.csv", "tracks/milliken6.csv", "fused.csv", "bias.json", "fit.json",
-           "report.md", "alpha_vs_impact.png", "alpha_beta.png", "residuals.png",
-           "diagnosis.json", "diagnosis.png")
+           "report.md", "verdict.png", "alpha_vs_impact.png", "alpha_beta.png", "residuals.png",
+           "diagnosis.json", "diagnosis.png", "verdict.pdf", "alpha_vs_impact.pdf",
+           "alpha_beta.pdf", "residuals.pdf", "diagnosis.pdf")
+META = ("drop", "model", "annulus_version", "schema_version", "inputs_digest")
 
 
 @pytest.fixture(scope="module")
@@ -41,19 +43,33 @@ def first_run(short_drop, tmp_path_factory):
 
 
 def test_drop_outputs(first_run):
+    import os
+
     from rerun.chunk import RrdReader
 
+    import annulus
+
     res = first_run
+    mask = os.umask(0o022)
+    os.umask(mask)
     for f in (*OUTPUTS, "drop.rrd"):
         assert (res / f).is_file(), f
+        assert (res / f).stat().st_mode & 0o777 == 0o666 & ~mask, f  # as open() makes them
     fused = pd.read_csv(res / "fused.csv")
     assert list(fused.columns) == ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg",
                                    "phase_deg", "roll_deg", "p_rps", "n_cameras"]
     fit = json.loads((res / "fit.json").read_text())
+    diag = json.loads((res / "diagnosis.json").read_text())
+    for doc in (fit, diag):
+        assert list(doc)[:5] == list(META)
+        assert doc["drop"] == "drop16" and doc["model"] == "model3"
+        assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
+        assert len(doc["inputs_digest"]) == 64
+    assert diag["inputs_digest"] == fit["inputs_digest"]
+    assert diag["verdict"]["model"] in ("baseline", "extended")
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit
     assert set(fit["params"]["Cdyn"]) >= {"value", "sigma"}
-    diag = json.loads((res / "diagnosis.json").read_text())
     assert {"named_cause", "baseline", "extended", "gain", "candidates", "evidence"} <= set(diag)
     assert {"rms_deg", "C_dyn"} <= set(diag["baseline"]) and isinstance(diag["evidence"], str)
     assert all({"effect", "delta_bic"} <= set(c) for c in diag["candidates"])
@@ -61,6 +77,9 @@ def test_drop_outputs(first_run):
         assert {"effect", "params", "rms_deg", "C_dyn"} <= set(diag["extended"])
         assert {"rms_ratio", "delta_bic"} <= set(diag["gain"])
     report = (res / "report.md").read_text()
+    assert report.splitlines()[2] == "## Verdict"
+    assert report.index("![verdict](verdict.png)") < report.index("![alpha_vs_impact]")
+    assert diag["verdict"]["headline"] in report
     assert "C_dyn" in report and "![alpha_vs_impact](alpha_vs_impact.png)" in report
     assert "## Discrepancy diagnosis" in report and "![diagnosis](diagnosis.png)" in report
     reader = RrdReader(res / "drop.rrd")
@@ -136,9 +155,11 @@ def test_changed_frame_retracks_only_its_clip(first_run, short_drop, tmp_path, c
     n = len(list((res / ".cache" / "fit").glob("*.json"))) - 1
     assert counted == {"track": ["milliken6"], "fit": n, "diagnose": n} and n in (0, 1)
     assert len(list((res / ".cache" / "diagnose").glob("*.json"))) == 1 + n
-    if n == 0:
+    if n == 0:  # the same results, from changed footage
         for f in ("fit.json", "diagnosis.json"):
-            assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+            new, old = (json.loads((r / f).read_text()) for r in (res, first_run))
+            assert new.pop("inputs_digest") != old.pop("inputs_digest")
+            assert new == old, f
 
 
 def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_path,
@@ -147,10 +168,12 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
     --workers 2) and in this process (as with one): the same files as first_run's, byte for
     byte."""
     from annulus.cache import DropStages
-    from annulus.cli.drop import _json, _speed
+    from annulus.cli.drop import _speed
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
     from annulus.match import DropData
+    from annulus.report.drop import diagnosis_document, fit_document, json_text
+    from annulus.report.verdict import of_results
 
     submitted = []
     real = DropStages.local_pool
@@ -179,8 +202,10 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
         fit = st.fit(data, profile=True)
         assert [h[0] for h in st.cache.hits] == ["track", "track"]
         assert {mi[0] for mi in st.cache.misses} == {"fuse", "fit", "diagnose"}
-        assert _json(fit.to_json()) == (first_run / "fit.json").read_text(), pool
-        assert _json(diag.to_json()) == (first_run / "diagnosis.json").read_text(), pool
+        meta = {k: json.loads((first_run / "fit.json").read_text())[k] for k in META}
+        assert json_text(fit_document(fit, meta)) == (first_run / "fit.json").read_text(), pool
+        doc = diagnosis_document(diag, meta, of_results(fit, diag, m.id))
+        assert json_text(doc) == (first_run / "diagnosis.json").read_text(), pool
         if pool:
             assert submitted.count("fit_drop") == 1, submitted
             assert submitted.count("_fit_extension") >= 8, submitted

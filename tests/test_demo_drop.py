@@ -14,6 +14,14 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "pipelines" / "drop16.toml"
 
 
+def test_demo_description_is_package_data():
+    from annulus.cli.demo import demo_description
+
+    p = demo_description()
+    assert "site-packages" in str(p) or p.parent.name == "demo"
+    assert p.read_bytes() == DEMO.read_bytes()
+
+
 def _alpha_line_hz(desc) -> float:
     ob = observables(simulate(desc.sim_params()))
     s = ob.t_s.to_numpy() >= 1.5
@@ -49,8 +57,12 @@ def test_main_command_tracks_an_existing_render(tmp_path, capsys):
     render_drop(plan_drop(d, ["mitchel10", "milliken6"], (3.5, 5.5)), tmp_path, workers=2,
                 progress=False)
     assert main(["--out", str(tmp_path), "--workers", "2"]) == 0
-    out = capsys.readouterr().out
-    assert "simulated alpha_t" in out and "fitted: C_dyn" in out
+    cap = capsys.readouterr()
+    assert "simulated alpha_t" in cap.out
+    assert "this takes about" in cap.err.splitlines()[0]
+    last = cap.out.rstrip().split("\n\n")[-1].splitlines()   # the verdict, last
+    assert last[0] == "== drop16: verdict ==" and last[1].startswith("Cause: ")
+    assert "C_dyn = " in last[1]
     table = (tmp_path / "results" / "tracks" / "mitchel10.csv").read_text().splitlines()
     assert table[0].startswith("frame,t_s,status,cx_px")
     assert sum(",ok," in line for line in table) >= 100

@@ -20,37 +20,20 @@ those of a local run with the same --workers.
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from annulus.cli.common import guarded
-from annulus.diagnose.residuals import body_lines_hz
+from annulus.cli.common import guarded, make_parser
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise InputError(message)
-
-
 def _json(obj) -> str:
-    def clean(x):
-        if isinstance(x, float) and not math.isfinite(x):
-            return None
-        if isinstance(x, dict):
-            return {k: clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        if isinstance(x, np.generic):
-            return clean(x.item())
-        return x
-    return json.dumps(clean(obj), indent=2, default=float) + "\n"
+    from annulus.report.drop import json_text
+
+    return json_text(obj)
 
 
 def _speed(table, model) -> float:
@@ -75,8 +58,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     from annulus.footage.manifest import read_manifest
     from annulus.fuse.fuse import write_outputs
     from annulus.match import DropData, bracket_curves
-    from annulus.match.forward import predict
-    from annulus.report import figures
+    from annulus.report.drop import inputs_digest, write_drop_results
 
     m = read_manifest(manifest, check_clips=False)
     if not any(d.is_dir() for d in m.clip_dirs().values()):
@@ -98,81 +80,16 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     V = _speed(fd.table, m.model)
     print(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies", file=sys.stderr)
     diag = stages.diagnose(from_fused(fd, m.model), speed_fps=V)
-    write_text(out / "diagnosis.json", _json(diag.to_json()))
     fit = stages.fit(data, profile=True)
-    fj = fit.to_json()
-    write_text(out / "fit.json", _json(fj))
     curves = bracket_curves(fit, data)
-    resid = data.xi_deg - predict(data, fit.theta)
-    figs = [figures.alpha_vs_impact(curves, out / "alpha_vs_impact.png"),
-            figures.alpha_beta(fd.table, out / "alpha_beta.png"),
-            figures.residuals(data.t_s, resid, body_lines_hz(m.model, fit.p_rps, V),
-                              out / "residuals.png")]
-    cd = fit.params["Cdyn"]
-    lines = [f"# Drop {m.id}: {m.model.id} ({m.model.shape})", "",
-             f"Roll rate {fit.p_rps:.3f} rps (nominal {m.nominal_roll_rps}).",
-             (f"C_dyn = {cd.value:.4f} +- {cd.sigma:.4f}, C_malpha = "
-             f"{fit.params['Cmalpha'].value:.4f} +- {fit.params['Cmalpha'].sigma:.4f}; "
-             f"residual RMS {fit.rms_deg:.3f} deg over {fit.n} samples"
-             f"{'' if fit.converged else ' (fit did not converge)'}."), ""]
-    lines += [f"**Warning:** {w}." for w in fit.warnings]
-    lines += [f"Not identifiable: {k} ({v})." for k, v in fit.not_identifiable.items()]
-    lines += [""]
-    if fd.paper is not None:
-        lines += ["Paper quantities: " + ", ".join(
-            f"{k} {v:.4g}" for k, v in fd.paper.as_dict().items()
-            if isinstance(v, (int, float)) and math.isfinite(v)), ""]
-    flagged = [p for p, b in fd.bias.items() if isinstance(b, dict) and b.get("flagged")]
-    lines += [f"Cameras used: {', '.join(fd.cameras)}; flagged: {', '.join(flagged) or 'none'}.",
-              ""]
-    lines += [f"Notes: {n}" for n in fd.notes] + [""]
-    for path, text in figs:
-        lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    lines += diagnosis_section(diag, m.model, V, out)
-    write_text(out / "report.md", "\n".join(lines))
+    verdict = write_drop_results(out, m, fd, fit, data, diag, V, curves=curves,
+                                 digest=inputs_digest(m, stages.cache.memo_dir))
     if rerun:
         write_recording(out / "drop.rrd", fd, curves, fit=fit, model=m.model,
                         clips=stages.clip_folders, pool=stages.local_pool())
     return {"id": m.id, "model": m.model.id, "p_rps": fit.p_rps, "fit": fit, "data": data,
-            "diagnosis": diag,
+            "diagnosis": diag, "verdict": verdict, "fused": fd,
             "nominal_roll_rps": m.nominal_roll_rps, "folder": out, "stages": stages}
-
-
-def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
-    """report.md's diagnosis: the named cause, the evidence, the gain, the candidates, and
-    the figure of both models against the measurement."""
-    from annulus.diagnose.xifit import model_xi
-    from annulus.report import figures
-
-    j = diag.to_json()
-    inp, b = diag.input, diag.baseline
-    xb = model_xi(inp, b.theta, b.ext)
-    xe = None
-    if diag.extended is not None and diag.extended.fit is not None:
-        xe = model_xi(inp, diag.extended.fit.theta, diag.extended.fit.ext)
-    lines_hz = body_lines_hz(model, inp.data.p_rps, V)
-    path, text = figures.diagnosis(inp.data.t_s, inp.data.xi_deg, xb, xe, diag.named_cause,
-                                   lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
-    out_lines = ["## Discrepancy diagnosis", "", f"Named cause: **{diag.named_cause}**.", "",
-                 j["evidence"], ""]
-    if j["gain"]:
-        g, e, bb = j["gain"], j["extended"], j["baseline"]
-        out_lines += [
-            f"| | baseline | extended ({e['effect']}) |", "|---|---|---|",
-            f"| residual RMS (deg) | {bb['rms_deg']:.3f} | {e['rms_deg']:.3f} |",
-            f"| noise floor (deg) | {j['noise_floor_deg']:.3f} | {j['noise_floor_deg']:.3f} |",
-            (f"| C_dyn | {bb['C_dyn']:.4f} +- {bb['C_dyn_sigma']:.4f} | "
-            f"{e['C_dyn']:.4f} +- {e['C_dyn_sigma']:.4f} |"),
-            f"| C_malpha | {bb['C_malpha']:.4f} | {e['C_malpha']:.4f} |", "",
-            f"Gain: RMS ratio {g['rms_ratio']:.3f}, delta BIC {g['delta_bic']:.0f}. "
-            "Effect parameters: " + ", ".join(
-                f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                for k, v in e["params"].items() if v is not None) + ".", ""]
-    out_lines += ["Candidates (delta BIC over the baseline): " + ", ".join(
-        f"{c['effect']} {c['delta_bic']:.1f}" for c in j["candidates"]
-        if c["delta_bic"] is not None) + ".", ""]
-    out_lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    return out_lines
 
 
 def write_recording(path: Path, fd, curves, fit=None, model=None,
@@ -214,15 +131,16 @@ def write_recording(path: Path, fd, curves, fit=None, model=None,
 
 @guarded("annulus-drop")
 def main(argv: list[str] | None = None) -> int:
-    p = _Parser(prog="annulus-drop", description=__doc__.split("\n\n")[0])
+    p = make_parser("annulus-drop", __doc__.split("\n\n")[0],
+                    "annulus-drop out/demo/manifest.toml --out out/demo/results --rerun")
     p.add_argument("manifests", nargs="+", help="drop manifest(s)")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--rerun", action="store_true", help="write drop.rrd")
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2, help="worker processes")
     p.add_argument("--no-cache", action="store_true",
-                   help="run every stage (default: reuse finished ones from DIR/.cache)")
+                   help="run every stage (else: reuse finished ones from DIR/.cache)")
     p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="run on this Dask scheduler (e.g. tcp://host:8786); default: local "
+                   help="run on this Dask scheduler (e.g. tcp://host:8786); none: local "
                         "processes")
     a = p.parse_args(argv)
     if a.workers < 1:
@@ -299,4 +217,7 @@ def _run(a, ids: dict[str, Path], out: Path, cache_dir, client) -> int:
         print(f"annulus-drop: campaign of {len(results)} drops: {out / 'campaign.md'}",
               file=sys.stderr)
     print(f"report: {out}")
+    for r in results:  # the answer last
+        print()
+        print(r["verdict"].text(), end="")
     return 0

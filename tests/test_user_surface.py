@@ -1,0 +1,141 @@
+"""What a user meets, cheaply: file modes under umask 022, the drop JSON documents'
+metadata, the Python API's return types, `python -m annulus` and every command's --version
+and --help."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import annulus
+from annulus.footage.atomic import write_bytes, write_text
+
+ROOT = Path(__file__).resolve().parents[1]
+META = ["drop", "model", "annulus_version", "schema_version", "inputs_digest"]
+
+
+@pytest.fixture
+def umask022():
+    old = os.umask(0o022)
+    try:
+        yield
+    finally:
+        os.umask(old)
+
+
+def test_outputs_honour_the_umask(tmp_path, umask022):
+    from annulus.report.figures import alpha_beta
+
+    write_text(tmp_path / "a.json", "{}\n")
+    write_bytes(tmp_path / "sub" / "b.bin", b"x")
+    write_text(tmp_path / "a.json", "{}\n")  # replacing keeps the mode
+    t = np.linspace(0, 1, 50)
+    fused = pd.DataFrame({"alpha_t_deg": 2 + t, "phase_deg": 360 * t})
+    alpha_beta(fused, tmp_path / "ab.png")
+    for f in ("a.json", "sub/b.bin", "ab.png", "ab.pdf"):
+        assert (tmp_path / f).stat().st_mode & 0o777 == 0o644, f
+    os.umask(0o077)
+    write_text(tmp_path / "private.txt", "x")
+    assert (tmp_path / "private.txt").stat().st_mode & 0o777 == 0o600
+
+
+class _Stub:
+    def __init__(self, doc):
+        self.doc = doc
+
+    def to_json(self):
+        return dict(self.doc)
+
+
+def test_drop_documents_carry_their_metadata():
+    from annulus.report.drop import diagnosis_document, fit_document, json_text, metadata
+    from annulus.report.verdict import verdict
+
+    fit = {"model": "model3", "params": {"Cdyn": {"value": -0.1, "sigma": 0.01}},
+           "rms_deg": 0.02, "converged": True, "warnings": []}
+    diag = {"named_cause": "none", "noise_floor_deg": 0.02, "extended": None,
+            "baseline": {"rms_deg": 0.02, "C_dyn": -0.1, "C_dyn_sigma": 0.01}}
+    meta = metadata("drop16", "model3", "ab" * 32)
+    fdoc = json.loads(json_text(fit_document(_Stub(fit), meta)))
+    ddoc = json.loads(json_text(diagnosis_document(_Stub(diag), meta,
+                                                   verdict(fit, diag, "drop16"))))
+    for doc in (fdoc, ddoc):
+        assert list(doc)[:5] == META
+        assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
+        assert doc["drop"] == "drop16" and doc["model"] == "model3"
+    assert "baseline" in fdoc["fit"] and fdoc["params"]["Cdyn"]["value"] == -0.1
+    assert ddoc["verdict"]["model"] == "baseline" and ddoc["verdict"]["C_dyn"] == -0.1
+
+
+def test_inputs_digest_follows_the_content(tmp_path):
+    from annulus.footage.manifest import read_manifest
+    from annulus.report.drop import inputs_digest
+
+    for name in ("a", "b"):
+        clip = tmp_path / name / "clips" / "mitchel10"
+        clip.mkdir(parents=True)
+        (clip / "frame_000000.png").write_bytes(b"frame")
+        (tmp_path / name / "manifest.toml").write_text(
+            '[drop]\nid = "drop16"\nmodel = "model3"\nnominal_roll_rps = 1.3\n'
+            'release_height_ft = 466.0\n'
+            '[clips]\ntop = ["clips/mitchel10"]\nside = []\n')
+    a, b = (read_manifest(tmp_path / n / "manifest.toml", check_clips=False)
+            for n in ("a", "b"))
+    assert inputs_digest(a) == inputs_digest(b)  # moved, same content
+    (tmp_path / "b" / "clips" / "mitchel10" / "frame_000000.png").write_bytes(b"other")
+    assert inputs_digest(a) != inputs_digest(b)
+
+
+def test_simulate_returns_a_dataframe():
+    df = annulus.simulate("model3", roll_rps=1.32, cdyn=-0.10)
+    assert isinstance(df, pd.DataFrame)
+    assert {"t_s", "z_ft", "speed_fps", "alpha_t_deg", "phase_deg", "p_rps"} <= set(df.columns)
+    assert df.t_s.iloc[0] == 0.0 and df.alpha_t_deg.iloc[0] == pytest.approx(4.0)
+
+
+def test_import_annulus_stays_light():
+    code = ("import sys, annulus; heavy = [m for m in ('pandas', 'scipy', 'numba', 'cv2', "
+            "'matplotlib', 'rerun') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=_env(), check=True).stdout
+    assert out.strip() == "[]"
+
+
+def _env():
+    return dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+
+
+def test_python_m_annulus_version():
+    r = subprocess.run([sys.executable, "-m", "annulus", "--version"], capture_output=True,
+                       text=True, env=_env(), check=False)
+    assert r.returncode == 0 and r.stdout.strip() == f"annulus {annulus.__version__}"
+
+
+@pytest.mark.parametrize("cmd", ["drop", "demo", "track", "sim", "synth"])
+def test_every_command_has_version_help_defaults_and_an_example(cmd, capsys):
+    import importlib
+
+    main = importlib.import_module(f"annulus.cli.{cmd}").main
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0
+    assert capsys.readouterr().out.strip() == f"annulus-{cmd} (annulus) {annulus.__version__}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert f"example:\n  annulus-{cmd} " in out
+    if cmd in ("drop", "demo", "track"):
+        assert "(default: " in out
+
+
+def test_python_m_annulus_dispatches(capsys):
+    from annulus.__main__ import main
+
+    assert main(["sim", "--model", "model3", "--roll-rps", "1.32", "--cdyn", "-0.1"]) == 0
+    assert capsys.readouterr().out.startswith("t_s,z_ft,speed_fps,alpha_t_deg")
+    assert main(["nosuch"]) == 2
