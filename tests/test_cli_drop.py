@@ -281,3 +281,25 @@ def test_one_worker_gives_the_files_of_two(first_run, short_drop, tmp_path):
     for f in ("fused.csv", "fit.json", "diagnosis.json", "tracks/mitchel10.csv",
               "tracks/milliken6.csv"):
         assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+
+
+def test_python_api_returns_tables_and_results(first_run, short_drop, tmp_path):
+    """annulus.analyse (its stages from first_run's cache) and annulus.track: DataFrames and
+    the fit, the diagnosis, the verdict and report.md."""
+    import annulus
+    from annulus.diagnose.select import Diagnosis
+    from annulus.match import FitResult
+
+    res = tmp_path / "res"
+    shutil.copytree(first_run / ".cache", res / ".cache")
+    r = annulus.analyse(short_drop / "manifest.toml", out=res)
+    assert isinstance(r.fused, pd.DataFrame) and "alpha_t_deg" in r.fused
+    assert set(r.tracks) == {"mitchel10", "milliken6"}
+    assert all(isinstance(t, pd.DataFrame) for t in r.tracks.values())
+    assert isinstance(r.fit, FitResult) and isinstance(r.diagnosis, Diagnosis)
+    assert r.report_path == res / "report.md" and r.report_path.is_file()
+    assert r.verdict.text().startswith("== drop16: verdict ==\nCause: ")
+    t = annulus.track(short_drop / "clips" / "milliken6", camera="milliken6")
+    assert isinstance(t, pd.DataFrame)
+    assert list(t.columns) == list(r.tracks["milliken6"].columns)
+    assert (t.status == "ok").sum() >= 100

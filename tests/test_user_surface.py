@@ -139,3 +139,28 @@ def test_python_m_annulus_dispatches(capsys):
     assert main(["sim", "--model", "model3", "--roll-rps", "1.32", "--cdyn", "-0.1"]) == 0
     assert capsys.readouterr().out.startswith("t_s,z_ft,speed_fps,alpha_t_deg")
     assert main(["nosuch"]) == 2
+
+
+def test_annulus_track_is_the_api_even_once_the_package_is_imported():
+    import annulus.track.run  # makes the subpackage annulus's attribute
+
+    assert callable(annulus.track)
+    with pytest.raises(annulus.errors.InputError, match="clip not found"):
+        annulus.track("/nonexistent/clip", camera="mitchel10")
+
+
+def test_a_truncated_png_is_a_note_not_libpng_chatter(tmp_path, capfd):
+    import cv2
+
+    from annulus.footage.frames import FrameSource
+
+    # cut in the middle of its image data: cv2.imread alone prints "libpng error: Read Error"
+    img = np.random.default_rng(0).integers(0, 255, (400, 500)).astype(np.uint8)
+    for k in range(3):
+        assert cv2.imwrite(str(tmp_path / f"frame_{k:06d}.png"), img)
+    f = tmp_path / "frame_000001.png"
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    frames = list(FrameSource(tmp_path))
+    assert [fr.image is None for fr in frames] == [False, True, False]
+    assert frames[1].problem == "unreadable or truncated image"
+    assert "libpng" not in capfd.readouterr().err

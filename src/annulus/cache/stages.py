@@ -40,6 +40,16 @@ DIAG_CODE = (*FIT_CODE, "diagnose", "fuse")
 _STARTED: set[int] = set()  # worker counts whose pool this process started for tracking
 
 
+class _Count:
+    """A future's done-callback: its frames onto the tracking bar."""
+
+    def __init__(self, bar, n: int):
+        self.bar, self.n = bar, n
+
+    def __call__(self, _future) -> None:
+        self.bar.update(self.n)
+
+
 class DropStages:
     """The cached stages of annulus-drop.
 
@@ -73,6 +83,7 @@ class DropStages:
         self.cache = StageCache(cache_dir, log=self._say)
         self.clip_folders: dict[str, Path] = {}
         self.keys: dict[str, str] = {}
+        self._bar = None   # fuse's tracking progress (annulus.progress.Progress)
 
     def _say(self, msg: str) -> None:
         if self.progress:
@@ -147,12 +158,16 @@ class DropStages:
             # locally: plan here (a frame or two), every clip's runs of frames queued on
             # the pool at once, so it is not idle between clips
             try:
-                plan = track_run.plan_clip(folder, spec, self.workers)
+                plan = track_run.plan_clip(folder, spec, self.workers,
+                                           progress=self._bar or False)
             except InputError:
                 continue   # `track` meets it again and `fuse` notes it
             pool = track_run.worker_pool(self.workers)
             _STARTED.add(self.workers)
             futs = [pool.submit(track_run._run_job, job) for job in plan.jobs]
+            if self._bar is not None:
+                for job, f in zip(plan.jobs, futs):
+                    f.add_done_callback(_Count(self._bar, len(job.numbers)))
             self.pending[("track", str(folder))] = ((plan, futs), key)
 
     def start_tracks(self) -> None:
@@ -196,7 +211,7 @@ class DropStages:
             ct = track_clip(self.client, folder, spec, model, self.workers)
         else:
             ct, _ = track_run.track_clip(folder, spec, model, workers=self.workers,
-                                         progress=self.progress)
+                                         progress=self._bar or self.progress)
             if self.workers > 1:
                 _STARTED.add(self.workers)
         if key is not None:
@@ -206,15 +221,29 @@ class DropStages:
     def fuse(self, manifest_path: str | Path, paper_from_s: float = 3.0):
         """Track every clip the manifest names and fuse them: a FusedDrop."""
         from annulus.footage.manifest import read_manifest
-        from annulus.footage.sidecar import read_sidecar
-        from annulus.fuse.fuse import fuse_tracks
 
         memo = (str(manifest_path), paper_from_s)
         if memo in self._fused:
             return self._fused[memo]
+        m = read_manifest(manifest_path, check_clips=False)
+        if self.client is None and self.progress:
+            from annulus.progress import Progress
+
+            # one bar over every clip of the drop that is tracked here (frames)
+            self._bar = Progress(None, f"annulus-drop: {m.id}: tracking", unit="frame")
+        try:
+            return self._fuse(manifest_path, m, memo, paper_from_s)
+        finally:
+            if self._bar is not None:
+                self._bar.close()
+                self._bar = None
+
+    def _fuse(self, manifest_path, m, memo, paper_from_s):
+        from annulus.footage.sidecar import read_sidecar
+        from annulus.fuse.fuse import fuse_tracks
+
         if self.client is None:
             self.submit_tracks(manifest_path)
-        m = read_manifest(manifest_path, check_clips=False)
         tracks, notes, missing, inputs = {}, [], [], []
         for rel, folder in m.clip_dirs().items():
             if not folder.is_dir():

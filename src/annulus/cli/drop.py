@@ -58,6 +58,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     from annulus.footage.manifest import read_manifest
     from annulus.fuse.fuse import write_outputs
     from annulus.match import DropData, bracket_curves
+    from annulus.progress import Progress
     from annulus.report.drop import inputs_digest, write_drop_results
 
     m = read_manifest(manifest, check_clips=False)
@@ -68,7 +69,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     if cache_dir is True:
         cache_dir = out / ".cache"
     if stages is None:
-        stages = DropStages(cache_dir or None, workers=workers, progress=sys.stderr.isatty())
+        stages = DropStages(cache_dir or None, workers=workers, progress=True)
     fd = stages.fuse(manifest)
     for profile, ct in fd.cameras.items():
         write_text(out / "tracks" / f"{profile}.csv",
@@ -79,8 +80,12 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     stages.prefetch_fit(data, profile=True)  # independent of the diagnosis: alongside it
     V = _speed(fd.table, m.model)
     print(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies", file=sys.stderr)
-    diag = stages.diagnose(from_fused(fd, m.model), speed_fps=V)
-    fit = stages.fit(data, profile=True)
+    with Progress(2, f"annulus-drop: {m.id}: diagnosis and fit", unit="stage",
+                  enabled=stages.progress) as bar:
+        diag = stages.diagnose(from_fused(fd, m.model), speed_fps=V)
+        bar.update()
+        fit = stages.fit(data, profile=True)
+        bar.update()
     curves = bracket_curves(fit, data)
     verdict = write_drop_results(out, m, fd, fit, data, diag, V, curves=curves,
                                  digest=inputs_digest(m, stages.cache.memo_dir))

@@ -67,11 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("clip not found", clip)
     spec = camera_for_clip(clip if clip.is_dir() else clip.parent, a.camera)
     m = model_for_clip(clip, a.model)
+    from annulus.progress import Progress
     from annulus.track.run import track_clip
 
-    # progress only on a terminal: in logs and pipes stderr keeps to notes and errors
-    res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
-                            progress=sys.stderr.isatty())
+    # a bar on a terminal; in logs and pipes a plain line every few seconds
+    with Progress(None, f"annulus-track: {clip.name}", unit="frame") as bar:
+        res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
+                                progress=bar)
     buf = io.StringIO()
     res.table.to_csv(buf, index=False, float_format="%.6g", lineterminator="\n")
     if a.out:

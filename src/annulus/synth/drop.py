@@ -42,8 +42,6 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,6 +58,7 @@ from annulus.geometry.camera import Camera
 from annulus.physics.observables import attitude_angles, observables
 from annulus.physics.rigid import roll_angle
 from annulus.physics.sixdof import simulate
+from annulus.progress import Progress
 from annulus.synth.description import DropDescription, description_dict
 from annulus.synth.film import FilmPlan, FilmProcess, plan_film, timing_overlap
 from annulus.synth.render import CameraRenderer, Exposure
@@ -380,23 +379,10 @@ def render_drop(plan: DropPlan, out: str | Path, workers: int = 1, chunk: int = 
     tasks = _chunks(plan, chunk)
     total = sum(len(t[1]) for t in tasks)
     rows: dict[int, list[dict]] = {i: [] for i in range(len(plan.cameras))}
-    t0 = time.time()
-    done = 0
-    tty = sys.stderr.isatty()
-    step = max(1, total // 10)
-    last = [0]
+    bar = Progress(total, "annulus-synth: rendering", unit="frame", enabled=progress)
 
     def report(n: int) -> None:
-        nonlocal done
-        done += n
-        if not progress or not (tty or done - last[0] >= step or done == total):
-            return
-        last[0] = done
-        el = time.time() - t0
-        lead = "\r" if tty else ""
-        print(f"{lead}annulus-synth: {done}/{total} frames, {el:.0f} s "
-              f"({done / max(el, 1e-9):.1f} frames/s)", end="" if tty else "\n",
-              file=sys.stderr, flush=True)
+        bar.update(n)
 
     if workers <= 1 or len(tasks) <= 1:
         _init_worker(plan, str(out), pool_worker=False)
@@ -413,8 +399,7 @@ def render_drop(plan: DropPlan, out: str | Path, workers: int = 1, chunk: int = 
             for ci, r in pool.imap_unordered(_render_chunk, tasks):
                 rows[ci].extend(r)
                 report(len(r))
-    if progress and tty:
-        print(file=sys.stderr)
+    bar.close()
     # truth
     truth = out / "truth"
     write_text(truth / "description.toml", tomli_w.dumps(description_dict(desc)))

@@ -126,6 +126,7 @@ def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: Ca
     return marks.find_lamp(lit, guess, picture=cols)
 
 
+MAX_FRAME_NOTES = 5   # unreadable frames named one by one in a clip's notes
 CHUNK = 64  # frames a reader task measures in order, the first without a prior: fixed, so
 #            a clip's results are the same on any number of workers (or a cluster)
 
@@ -181,6 +182,9 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         ref = with_background(ref, first.image, lamp_xy)
         job0 = replace(job0, ref=ref)
     rest = numbers[len(head) + 1:]
+    if _counts(progress):
+        progress.add_total(len(numbers))
+        progress.update(len(rows))
     if src.video or workers <= 1:
         prior = None
         for i, fr in enumerate(it):
@@ -189,7 +193,9 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
             row, prior, jp = _measure(fr, job0, prior)
             rows.append(row)
             jpegs.append(jp)
-            if progress and i % 200 == 0:
+            if _counts(progress):
+                progress.update(1)
+            elif progress and i % 200 == 0:
                 print(f"\r{Path(path).name}: frame {fr.number} ({len(rows)}/{len(numbers)})",
                       end="", file=sys.stderr)
         jobs = ()
@@ -250,7 +256,9 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         try:
             for i, fut in enumerate(futures):
                 results.append(fut.result())
-                if progress:
+                if _counts(progress):
+                    progress.update(len(plan.jobs[i].numbers))
+                elif progress:
                     print(f"\r{Path(path).name}: {i + 1}/{len(plan.jobs)} chunks", end="",
                           file=sys.stderr)
         except BaseException:
@@ -259,9 +267,14 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
             _POOL.pop(workers, None)   # a broken or interrupted pool is not reused
             pool.shutdown(wait=False, cancel_futures=True)
             raise
-    if progress:
+    if progress and not _counts(progress):
         print(file=sys.stderr)
     return join_clip(plan, results)
+
+
+def _counts(progress) -> bool:
+    """`progress` is a counter of frames (`annulus.progress.Progress`), not a flag."""
+    return hasattr(progress, "update") and hasattr(progress, "add_total")
 
 
 def _segments(frames: np.ndarray) -> np.ndarray:
@@ -354,6 +367,17 @@ def track_plan(plan: ClipPlan, spec: CameraSpec, model: Model, *results) -> Clip
     return finish_track(raw, jpegs, spec, model, plan.path)[0]
 
 
+def _file_names(path: str | Path) -> dict[int, str]:
+    """Frame number -> its file (clip folder/name) in an image-sequence clip."""
+    try:
+        src = FrameSource(path, None)
+    except InputError:
+        return {}
+    if src.video:
+        return {}
+    return {int(k): f"{Path(path).name}/{f.name}" for k, f in zip(src.numbers, src.files)}
+
+
 def finish_track(raw: pd.DataFrame, jpegs: list[bytes], spec: CameraSpec, model: Model,
                  path: str | Path) -> tuple[ClipTrack, list[bytes]]:
     """The ClipTrack (and JPEGs in frame order) from a clip's raw measurements."""
@@ -363,4 +387,15 @@ def finish_track(raw: pd.DataFrame, jpegs: list[bytes], spec: CameraSpec, model:
         raise InputError(f"every one of the {len(raw)} frames is damaged (unreadable, or all "
                          "black or white)", path)
     order = np.argsort(raw.frame.to_numpy(), kind="stable")
-    return analyse_clip(raw, spec, model), [jpegs[i] for i in order]
+    ct = analyse_clip(raw, spec, model)
+    bad = raw[(raw.status2d == "damaged") & (raw.problem.astype(str) != "")].sort_values("frame")
+    if len(bad):
+        # one note per unreadable frame, naming its file (the first few; then a count)
+        names = _file_names(path)
+        said = [f"{names.get(int(r.frame), f'frame {r.frame}')}: {r.problem} (damaged)"
+                for r in bad.head(MAX_FRAME_NOTES).itertuples()]
+        if len(bad) > MAX_FRAME_NOTES:
+            said.append(f"{len(bad) - MAX_FRAME_NOTES} more frames unreadable (the problem "
+                        "column of the table names each)")
+        ct = replace(ct, notes=(*ct.notes, *said))
+    return ct, [jpegs[i] for i in order]
