@@ -69,7 +69,9 @@ def test_drop_outputs(first_run):
     assert diag["verdict"]["model"] in ("baseline", "extended")
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit
-    assert set(fit["params"]["Cdyn"]) >= {"value", "sigma"}
+    assert set(fit["params"]["C_dyn"]) >= {"value", "sigma"}
+    assert {"C_malpha", "C_Lalpha"} <= set(fit["params"]) and "C_D" in fit["fixed"]
+    assert "Cdyn" not in json.dumps(fit) and "C_dyn_given_C_Lalpha" in fit
     assert {"named_cause", "baseline", "extended", "gain", "candidates", "evidence"} <= set(diag)
     assert {"rms_deg", "C_dyn"} <= set(diag["baseline"]) and isinstance(diag["evidence"], str)
     assert all({"effect", "delta_bic"} <= set(c) for c in diag["candidates"])
@@ -86,12 +88,16 @@ def test_drop_outputs(first_run):
     assert reader.blueprints(), "no default blueprint"
     paths = {str(p) for p in reader.store().schema().entity_paths()}
     for p in ("/track/alpha_t/fused", "/track/alpha_t/mitchel10", "/track/phase/fused",
-              "/track/roll/milliken6", "/sim/alpha_t", "/sim/phase", "/sim/roll",
+              "/track/roll/milliken6", "/track/roll_rate/milliken6", "/track/roll_rate/fused",
+              "/sim/alpha_t/baseline", "/sim/phase/baseline", "/sim/roll_rate/baseline",
               "/camera/mitchel10/image", "/camera/mitchel10/annulus", "/camera/mitchel10/light",
               "/camera/milliken6/image", "/camera/milliken6/fiducial", "/world/body",
               "/world/body/shape/mesh", "/world/sim_body", "/world/path/measured",
               "/world/path/sim", "/world/cameras", "/world/building/net"):
         assert p in paths, p
+    if diag["extended"] is not None:
+        assert {"/sim/alpha_t/extended", "/sim/roll_rate/extended"} <= paths
+    assert "property:verdict:headline" in reader.store().schema().column_names()
 
 
 @pytest.fixture

@@ -7,7 +7,10 @@ import math
 from annulus.report.verdict import verdict
 
 FIT = {"params": {"Cdyn": {"value": -0.7009, "sigma": 0.0507}}, "rms_deg": 1.7,
-       "converged": False, "warnings": ["the optimiser stopped before converging"]}
+       "converged": False, "warnings": [
+           "the optimiser stopped before converging",
+           ("residuals are 102.9 times the stated noise (s2 = 1.06e+04, tau = 3.1 frames): the "
+           "noise is underestimated or the baseline model does not describe this drop")]}
 DIAG = {"named_cause": "periodic_forcing", "noise_floor_deg": 0.017,
         "baseline": {"rms_deg": 0.952, "C_dyn": -1.27, "C_dyn_sigma": 0.2},
         "extended": {"effect": "periodic_forcing", "rms_deg": 0.014, "C_dyn": -0.0931,
@@ -24,7 +27,8 @@ def test_named_cause_gives_the_extended_models_cdyn():
     assert text.splitlines()[0] == "== drop16: verdict =="
     assert "0.014 deg RMS against a noise floor of 0.017 deg (0.8x)" in text
     assert "Rejected: the baseline 6-DOF (no effect), C_dyn = -0.7009 +- 0.0507" in text
-    assert "the optimiser stopped before converging" in text
+    assert text.splitlines()[-1].endswith(": the optimiser stopped before converging; "
+                                          "residuals are 102.9 times the stated noise.")
     j = v.to_json()
     assert j["C_dyn"] == -0.0931 and j["model"] == "extended" and j["baseline_rejected"]
 

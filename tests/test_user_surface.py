@@ -68,7 +68,8 @@ def test_drop_documents_carry_their_metadata():
         assert list(doc)[:5] == META
         assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
         assert doc["drop"] == "drop16" and doc["model"] == "model3"
-    assert "baseline" in fdoc["fit"] and fdoc["params"]["Cdyn"]["value"] == -0.1
+    assert "baseline" in fdoc["fit"] and fdoc["params"]["C_dyn"]["value"] == -0.1
+    assert verdict(fdoc, ddoc).cdyn == -0.1   # the files read back give the same verdict
     assert ddoc["verdict"]["model"] == "baseline" and ddoc["verdict"]["C_dyn"] == -0.1
 
 
@@ -164,3 +165,40 @@ def test_a_truncated_png_is_a_note_not_libpng_chatter(tmp_path, capfd):
     assert [fr.image is None for fr in frames] == [False, True, False]
     assert frames[1].problem == "unreadable or truncated image"
     assert "libpng" not in capfd.readouterr().err
+
+
+def test_recording_is_named_with_the_verdict_and_both_models(tmp_path):
+    """A small recording: named by the drop id, the verdict as properties, the baseline's
+    and the extended model's series side by side, roll as a rate."""
+    from rerun.chunk import RrdReader
+
+    from annulus.report.verdict import verdict
+    from annulus.viz import recording as rec_mod
+
+    v = verdict({"params": {"Cdyn": {"value": -0.7, "sigma": 0.05}}, "warnings": []},
+                {"named_cause": "periodic_forcing", "noise_floor_deg": 0.017,
+                 "baseline": {"rms_deg": 0.95},
+                 "extended": {"C_dyn": -0.093, "C_dyn_sigma": 0.005, "rms_deg": 0.014}},
+                "drop16")
+    t = np.arange(0.0, 2.0, 0.01)
+    obs = pd.DataFrame({"t_s": t, "alpha_t_deg": 3 + t, "phase_deg": 100 * t % 360,
+                        "roll_deg": 475 * t % 360, "p_rps": np.full(len(t), 1.32)})
+    path = tmp_path / "drop.rrd"
+    rec = rec_mod.new_recording("annulus-drop")
+    rec_mod.save(rec, path, rec_mod.drop_blueprint(["mitchel10"]))
+    rec_mod.log_verdict(rec, "drop16", v)
+    rec_mod.log_track_series(rec, obs.drop(columns=["p_rps"]), "mitchel10")
+    rec_mod.log_sim(rec, obs, "baseline", "baseline 6-DOF fit (rejected)")
+    rec_mod.log_sim(rec, obs, "extended", "extended model: baseline + periodic_forcing")
+    rec.flush()
+    rec.disconnect()
+    schema = RrdReader(path).store().schema()
+    paths = {str(p) for p in schema.entity_paths()}
+    for p in ("/sim/alpha_t/baseline", "/sim/alpha_t/extended", "/sim/roll_rate/extended",
+              "/track/roll_rate/mitchel10"):
+        assert p in paths, p
+    cols = set(schema.column_names())
+    assert {"property:RecordingInfo:name", "property:verdict:headline",
+            "property:verdict:C_dyn", "property:verdict:named_causes"} <= cols, cols
+    rate = rec_mod.roll_rate_rps(t, obs.roll_deg.to_numpy())
+    assert np.nanmax(np.abs(rate - 475 / 360)) < 1e-6   # the sawtooth's slope, not its teeth

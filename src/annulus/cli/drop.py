@@ -91,19 +91,22 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
                                  digest=inputs_digest(m, stages.cache.memo_dir))
     if rerun:
         write_recording(out / "drop.rrd", fd, curves, fit=fit, model=m.model,
-                        clips=stages.clip_folders, pool=stages.local_pool())
+                        clips=stages.clip_folders, pool=stages.local_pool(), drop=m.id,
+                        diag=diag, verdict=verdict)
     return {"id": m.id, "model": m.model.id, "p_rps": fit.p_rps, "fit": fit, "data": data,
             "diagnosis": diag, "verdict": verdict, "fused": fd,
             "nominal_roll_rps": m.nominal_roll_rps, "folder": out, "stages": stages}
 
 
 def write_recording(path: Path, fd, curves, fit=None, model=None,
-                    clips: dict[str, Path] | None = None, pool=None) -> None:
+                    clips: dict[str, Path] | None = None, pool=None, drop: str = "drop",
+                    diag=None, verdict=None) -> None:
     """drop.rrd: each camera's frames with overlays (from `clips`, one per
     `recording.FRAME_EVERY_S` of film time), alpha_t/phase/roll per camera and fused, the
-    fitted simulation's (with `fit` and `model`), and the 3-D replay of the drop in the
-    building (`annulus.viz.recording` lists the entities). With `pool` (an executor) the
-    clips' frames are read on it."""
+    baseline fit's simulation (with `fit` and `model`) beside the extended model's (with
+    `diag` naming a cause), and the 3-D replay of the drop in the building
+    (`annulus.viz.recording` lists the entities); named `drop`, with the `verdict` as its
+    properties. With `pool` (an executor) the clips' frames are read on it."""
     from annulus.viz import recording as rec_mod
 
     frames = {p: (pool.submit(rec_mod.clip_frames, folder, fd.cameras[p].table).result
@@ -111,27 +114,52 @@ def write_recording(path: Path, fd, curves, fit=None, model=None,
               for p, folder in (clips or {}).items() if p in fd.cameras}
     rec = rec_mod.new_recording("annulus-drop")
     rec_mod.save(rec, path, rec_mod.drop_blueprint(list(fd.cameras)))
+    rec_mod.log_verdict(rec, drop, verdict)
     for profile, frames_of in frames.items():
         rec_mod.log_clip_frames(rec, profile, clips[profile], fd.cameras[profile].table,
                                 frames=frames_of() if frames_of else None)
     for profile, ct in fd.cameras.items():
         rec_mod.log_track_series(rec, ct.table, profile)
     rec_mod.log_track_series(rec, fd.table, "fused")
-    best = curves[curves.curve == "fit"]
-    rec_mod.log_series(rec, "/sim/alpha_t", best.t_s.to_numpy(), best.alpha_t_deg.to_numpy())
     traj = None
+    rejected = verdict is not None and verdict.baseline_failed
+    base_label = "baseline 6-DOF fit" + (" (rejected)" if rejected else "")
     if fit is not None and model is not None:
         from annulus.physics.observables import observables
         from annulus.physics.sixdof import simulate
 
         traj = simulate(fit.sim_params(model))
-        obs = observables(traj, np.arange(0.0, traj.t_net_s, 0.01))
-        rec_mod.log_sim(rec, obs.drop(columns=["alpha_t_deg"]))
+        rec_mod.log_sim(rec, observables(traj, np.arange(0.0, traj.t_net_s, 0.01)),
+                        "baseline", base_label)
+    else:
+        best = curves[curves.curve == "fit"]
+        rec_mod.name_series(rec, "/sim/alpha_t/baseline", base_label)
+        rec_mod.log_series(rec, "/sim/alpha_t/baseline", best.t_s.to_numpy(),
+                           best.alpha_t_deg.to_numpy())
+    ext = _extended_observables(diag)
+    if ext is not None:
+        rec_mod.log_sim(rec, ext, "extended",
+                        f"extended model: baseline + {diag.extended.effect}")
     if model is not None:
         rec_mod.log_replay(rec, model, fd.table, traj,
                            {p: ct.spec for p, ct in fd.cameras.items()})
     rec.flush()
     rec.disconnect()
+
+
+def _extended_observables(diag):
+    """The extended model's simulation (observables every 10 ms) over the diagnosis's data,
+    or None when no cause with a fit of its own is named."""
+    if diag is None or diag.extended is None or diag.extended.fit is None \
+            or diag.input is None:
+        return None
+    from annulus.diagnose.xifit import sim_of
+    from annulus.physics.observables import observables
+    from annulus.physics.sixdof import simulate
+
+    f, inp = diag.extended.fit, diag.input
+    traj = simulate(sim_of(inp, f.theta, f.ext, float(inp.data.t_s[-1])), stop_at_net=False)
+    return observables(traj, np.arange(0.0, float(inp.data.t_s[-1]), 0.01))
 
 
 @guarded("annulus-drop")

@@ -58,10 +58,28 @@ def metadata(drop: str, model: str, digest: str | None) -> dict:
             "schema_version": SCHEMA_VERSION, "inputs_digest": digest}
 
 
+# the coefficients' one spelling in what users read (the code's names on the left)
+SPELLING = {"Cdyn": "C_dyn", "Cmalpha": "C_malpha", "CLalpha": "C_Lalpha", "CD": "C_D",
+            "Cmpalpha": "C_mpalpha", "Clp": "C_lp", "cdyn": "C_dyn", "clalpha": "C_Lalpha",
+            "cdyn_given_clalpha": "C_dyn_given_C_Lalpha", "clalpha_prior": "C_Lalpha_prior",
+            "profile_cdyn": "profile_C_dyn"}
+
+
+def spelled(x):
+    """`x` with every dict key and name list in `SPELLING` spelled as users read it."""
+    if isinstance(x, dict):
+        return {SPELLING.get(k, k): spelled(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [SPELLING.get(v, v) if isinstance(v, str) else spelled(v) for v in x]
+    return x
+
+
 def fit_document(fit, meta: dict) -> dict:
-    """fit.json: the metadata, what this fit is, then `FitResult.to_json()`."""
+    """fit.json: the metadata, what this fit is, then `FitResult.to_json()` with the
+    coefficients spelled C_dyn, C_malpha, C_Lalpha, C_D (`SPELLING`)."""
+    body = {k: v for k, v in fit.to_json().items() if k not in ("model", "warnings")}
     return {**meta, "fit": BASELINE + ": the answer only when diagnosis.json names no cause",
-            **{k: v for k, v in fit.to_json().items() if k != "model"}}
+            **spelled(body), "warnings": fit.to_json()["warnings"]}
 
 
 def diagnosis_document(diag, meta: dict, verdict: Verdict) -> dict:

@@ -78,7 +78,11 @@ class Verdict:
         out = [(f"Residual {_f(self.rms_deg, 3)} deg RMS against a noise floor of "
                f"{_f(self.noise_floor_deg, 3)} deg ({_x(self.ratio)}).")]
         if self.baseline_failed:
-            why = "; ".join(self.baseline_why) or "its residual is far above the noise"
+            # the headline already gives the baseline's residual when a cause is named
+            why = "; ".join(w for w in self.baseline_why
+                            if not (self.causes and w.startswith("it leaves")))
+            why = why or ("the named cause describes the drop and the baseline does not"
+                          if self.causes else "its residual is far above the noise")
             out.append(f"Rejected: the baseline 6-DOF (no effect), C_dyn = "
                        f"{_f(self.baseline_cdyn, 4)} +- {_f(self.baseline_cdyn_sigma, 4)}: "
                        f"{why}.")
@@ -122,13 +126,15 @@ def verdict(fit: dict, diag: dict, drop: str = "") -> Verdict:
     base = diag.get("baseline") or {}
     b_rms = _val(base.get("rms_deg"), _val(fit.get("rms_deg")))
     b_ratio = _ratio(b_rms, noise)
-    cd = (fit.get("params") or {}).get("Cdyn") or {}
+    params = fit.get("params") or {}
+    cd = params.get("C_dyn") or params.get("Cdyn") or {}   # fit.json's, or to_json()'s
     b_cd, b_sd = _val(cd.get("value")), _val(cd.get("sigma"))
     ext = diag.get("extended")
     why = []
     if math.isfinite(b_ratio) and b_ratio >= FAIL_RATIO:
         why.append(f"it leaves {_x(b_ratio)} the noise floor")
-    why += [str(w) for w in fit.get("warnings") or ()]
+    # the fit's warnings in short (their detail is in report.md and fit.json)
+    why += [str(w).split(" (")[0].split(":")[0] for w in fit.get("warnings") or ()]
     if fit.get("converged") is False and not any("converg" in w for w in why):
         why.append("the fit did not converge")
     failed = bool(causes) or bool(why)

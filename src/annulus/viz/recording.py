@@ -6,10 +6,15 @@ the system. Time is on the `film_time` timeline (s since release).
 - /camera/<profile>/annulus, light, fiducial: overlays of the fitted outer and inner ellipses,
   the light and the fiducial's direction; side cameras: silhouette (its box) and cg;
 - /track/<alpha_t, phase, roll, alpha_light, alpha_ellipse>/<profile or "fused">: deg;
-- /sim/<alpha_t, phase, roll>: the best-fit 6-DOF simulation, deg;
+  /track/roll_rate/<profile or "fused">: rev/s (the roll panel: a rate, not roll's sawtooth);
+- /sim/<alpha_t, phase, roll, roll_rate>/<baseline or extended>: the baseline 6-DOF's best
+  fit and the model extended by the named cause, each series named in the plot;
 - /world/...: the 3-D replay in the building frame B (ft, z up): building (drop line, net,
   release point), cameras, path/measured and path/sim (the c.g.), body and sim_body (pose
   over time, drawn `BODY_SCALE` times their size).
+
+The recording is named by the drop id and carries the verdict as its properties
+(`log_verdict`); the 3-D view opens following the body (`drop_blueprint`).
 
 Overlays are in the image's pixels, with the project's convention (origin at the centre of
 pixel (0, 0)) moved to rerun's (origin at pixel (0, 0)'s corner) and scaled with the image.
@@ -151,6 +156,54 @@ def log_track_series(rec: rr.RecordingStream, table: pd.DataFrame, source: str) 
         if col in table:
             log_series(rec, f"/track/{name}/{source}", table.t_s.to_numpy(),
                        table[col].to_numpy())
+    if "t_s" in table:
+        t = table.t_s.to_numpy(float)
+        rate = (table.p_rps.to_numpy(float) if "p_rps" in table
+                else roll_rate_rps(t, table.roll_deg.to_numpy(float)) if "roll_deg" in table
+                else None)
+        if rate is not None:
+            log_series(rec, f"/track/roll_rate/{source}", t, rate)
+
+
+def roll_rate_rps(t_s: np.ndarray, roll_deg: np.ndarray, span_s: float = 0.2) -> np.ndarray:
+    """Roll rate (rev/s) from a roll angle that wraps at 360 deg: the unwrapped angle's slope
+    over `span_s` centred on each sample (NaN where too few samples)."""
+    t, r = np.asarray(t_s, float), np.asarray(roll_deg, float)
+    out = np.full(len(t), np.nan)
+    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(r))
+    if len(ok) < 3:
+        return out
+    tt = t[ok]
+    ru = np.degrees(np.unwrap(np.radians(r[ok])))
+    lo = np.searchsorted(tt, tt - span_s / 2)
+    hi = np.searchsorted(tt, tt + span_s / 2, side="right") - 1
+    good = (hi > lo) & (tt[hi] > tt[lo])
+    out[ok[good]] = (ru[hi[good]] - ru[lo[good]]) / (tt[hi[good]] - tt[lo[good]]) / 360.0
+    return out
+
+
+def name_series(rec: rr.RecordingStream, entity: str, name: str, color=None) -> None:
+    """The name (and colour) a series is plotted with."""
+    rec.log(entity, rr.SeriesLines(names=[name], colors=None if color is None else [color]),
+            static=True)
+
+
+def log_verdict(rec: rr.RecordingStream, drop: str, verdict) -> None:
+    """The recording's name (the drop id) and the verdict as its properties."""
+    rec.send_recording_name(drop)
+    if verdict is None:
+        return
+    j = verdict.to_json()
+    rec.send_property("verdict", rr.AnyValues(
+        headline=j["headline"], named_causes=", ".join(j["named_causes"]) or "none",
+        model=j["model"], C_dyn=_num(j["C_dyn"]), C_dyn_sigma=_num(j["C_dyn_sigma"]),
+        rms_over_noise_floor=_num(j["rms_over_noise_floor"]),
+        baseline_rms_over_noise_floor=_num(j["baseline_rms_over_noise_floor"]),
+        baseline_rejected=bool(j["baseline_rejected"])))
+
+
+def _num(v) -> float:
+    return float("nan") if v is None else float(v)
 
 
 def track_blueprint(profiles: list[str]) -> rrb.Blueprint:
@@ -158,31 +211,41 @@ def track_blueprint(profiles: list[str]) -> rrb.Blueprint:
     series = rrb.Vertical(
         rrb.TimeSeriesView(origin="/track/alpha_t", name="alpha_t (deg)"),
         rrb.TimeSeriesView(origin="/track/phase", name="phase (deg)"),
-        rrb.TimeSeriesView(origin="/track/roll", name="roll (deg)"))
+        rrb.TimeSeriesView(origin="/track/roll_rate", name="roll rate (rev/s)"))
     return rrb.Blueprint(rrb.Horizontal(rrb.Grid(*cams) if len(cams) > 1 else cams[0], series),
                          collapse_panels=True)
 
 
-def drop_blueprint(profiles: list[str]) -> rrb.Blueprint:
-    """annulus-drop's default layout: the cameras' pictures, the 3-D replay, and alpha_t,
-    phase and roll of each camera, the fusion and the simulation."""
+def drop_blueprint(profiles: list[str], follow: str = "/world/body") -> rrb.Blueprint:
+    """annulus-drop's default layout: the cameras' pictures, the 3-D replay (its eye
+    following `follow`, the body, not framing the 466-ft drop line), and alpha_t, phase and
+    roll rate of each camera, the fusion and the simulations."""
     cams = [rrb.Spatial2DView(origin=f"/camera/{p}", name=p) for p in profiles]
     pictures = rrb.Grid(*cams) if len(cams) > 1 else cams[0]
-    world = rrb.Spatial3DView(origin="/world", name="replay in the building (ft)")
+    world = rrb.Spatial3DView(origin="/world", name="replay in the building (ft)",
+                              eye_controls=rrb.EyeControls3D(tracking_entity=follow))
     series = rrb.Vertical(*[
-        rrb.TimeSeriesView(origin="/", contents=[f"/track/{q}/**", f"/sim/{q}"],
-                           name=f"{q} (deg): cameras, fused, 6-DOF fit")
-        for q in ("alpha_t", "phase", "roll")])
+        rrb.TimeSeriesView(origin="/", contents=[f"/track/{q}/**", f"/sim/{q}/**"],
+                           name=f"{q} ({unit}): cameras, fused, 6-DOF baseline and extended")
+        for q, unit in (("alpha_t", "deg"), ("phase", "deg"), ("roll_rate", "rev/s"))])
     return rrb.Blueprint(rrb.Horizontal(rrb.Vertical(pictures, world), series,
                                         column_shares=[3, 2]), collapse_panels=True)
 
 
-def log_sim(rec: rr.RecordingStream, obs: pd.DataFrame) -> None:
-    """The simulation's alpha_t, phase and roll (an `observables` table) under /sim."""
+SIM_COLOURS = {"baseline": [150, 150, 150], "extended": [220, 40, 40]}
+
+
+def log_sim(rec: rr.RecordingStream, obs: pd.DataFrame, which: str = "baseline",
+            label: str | None = None) -> None:
+    """A simulation's alpha_t, phase, roll and roll rate (an `observables` table) under
+    /sim/<quantity>/<which>, each series named `label`."""
     t = obs.t_s.to_numpy()
-    for col, name in (("alpha_t_deg", "alpha_t"), ("phase_deg", "phase"), ("roll_deg", "roll")):
+    for col, name in (("alpha_t_deg", "alpha_t"), ("phase_deg", "phase"), ("roll_deg", "roll"),
+                      ("p_rps", "roll_rate")):
         if col in obs:
-            log_series(rec, f"/sim/{name}", t, obs[col].to_numpy())
+            entity = f"/sim/{name}/{which}"
+            name_series(rec, entity, label or which, SIM_COLOURS.get(which))
+            log_series(rec, entity, t, obs[col].to_numpy())
 
 
 def _quat_xyzw(R: np.ndarray) -> np.ndarray:
