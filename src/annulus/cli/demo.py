@@ -1,9 +1,10 @@
 """annulus-demo: the main job on the bundled demo drop (drop 16 of the paper).
 
 Renders the drop's footage if it is missing, runs the analysis of annulus-drop on it (track,
-fuse, fit, report, recording), and prints where the report is and, last, the verdict. The first run renders the footage:
-about 4-6 minutes on two cores in all, writing about 1.3 GB of footage and 60 MB of results;
-a re-run reuses the footage and every finished stage.
+fuse, fit, report, recording), and prints where the report is and, last, the verdict.
+
+The first run renders the footage: about 4-6 minutes on two cores in all, writing about
+1.3 GB of footage and 60 MB of results; a re-run reuses the footage and every finished stage.
 
 The drop's description is package data (`annulus/synth/demo/drop16.toml`), so the demo runs
 from an installed wheel; `pipelines/drop16.toml` in the source checkout links to it.
