@@ -202,3 +202,20 @@ def test_recording_is_named_with_the_verdict_and_both_models(tmp_path):
             "property:verdict:C_dyn", "property:verdict:named_causes"} <= cols, cols
     rate = rec_mod.roll_rate_rps(t, obs.roll_deg.to_numpy())
     assert np.nanmax(np.abs(rate - 475 / 360)) < 1e-6   # the sawtooth's slope, not its teeth
+
+
+def test_a_singular_covariance_gives_no_runtime_warning(monkeypatch):
+    """The diagnosis's fits meet singular covariances (safe_inverse's inf): C_dyn's slope
+    along C_Lalpha is then 0, not inf/inf's RuntimeWarning (the one every run printed)."""
+    from annulus.diagnose import xifit
+    from annulus.diagnose.extensions import EXTENSIONS
+    from annulus.diagnose.synthetic import synthetic_input
+    from annulus.physics.sixdof import SimParams
+    from annulus.world.registry import model
+
+    inp = synthetic_input(SimParams(model("model3"), 1.32, -0.1), seed=0, t0_s=3.0)
+    monkeypatch.setattr(xifit, "safe_inverse", lambda F: np.full(np.shape(F), np.inf))
+    f = xifit.fit_xi(inp, {"Cdyn": -0.1, "Cmalpha": -0.13, "CLalpha": -0.6,
+                           "alpha0_x_deg": 4.0, "alpha0_y_deg": 0.0},
+                     EXTENSIONS["none"], max_nfev=3)   # filterwarnings=error: no warning
+    assert f.cdyn_given_clalpha[0] == f.theta["Cdyn"]
