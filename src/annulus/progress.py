@@ -89,7 +89,14 @@ class Progress:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def abandon(self) -> None:
+        """Close without the final count (an error's line is then the last word)."""
+        self._said = self.n
+        self.close()
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None:
+            self.abandon()
         self.close()
 
 

@@ -232,11 +232,16 @@ class DropStages:
             # one bar over every clip of the drop that is tracked here (frames)
             self._bar = Progress(None, f"annulus-drop: {m.id}: tracking", unit="frame")
         try:
-            return self._fuse(manifest_path, m, memo, paper_from_s)
+            fd = self._fuse(manifest_path, m, memo, paper_from_s)
+        except BaseException:
+            if self._bar is not None:
+                self._bar.abandon()
+            raise
         finally:
             if self._bar is not None:
                 self._bar.close()
                 self._bar = None
+        return fd
 
     def _fuse(self, manifest_path, m, memo, paper_from_s):
         from annulus.footage.sidecar import read_sidecar

@@ -70,8 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     from annulus.progress import Progress
     from annulus.track.run import track_clip
 
-    # a bar on a terminal; in logs and pipes a plain line every few seconds
-    with Progress(None, f"annulus-track: {clip.name}", unit="frame") as bar:
+    # a bar on a terminal only: in logs and pipes stderr keeps to notes and errors (one
+    # clip; annulus-drop's progress lines cover the minutes of a whole drop)
+    with Progress(None, f"annulus-track: {clip.name}", unit="frame",
+                  enabled=sys.stderr.isatty()) as bar:
         res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
                                 progress=bar)
     buf = io.StringIO()

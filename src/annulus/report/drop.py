@@ -178,7 +178,8 @@ def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
     if j["gain"]:
         g, e, bb = j["gain"], j["extended"], j["baseline"]
         out_lines += [
-            f"| | baseline | extended ({e['effect']}) |", "|---|---|---|",
+            f"| | baseline (the diagnosis's refit) | extended ({e['effect']}) |",
+            "|---|---|---|",
             f"| residual RMS (deg) | {bb['rms_deg']:.3f} | {e['rms_deg']:.3f} |",
             f"| noise floor (deg) | {j['noise_floor_deg']:.3f} | {j['noise_floor_deg']:.3f} |",
             (f"| C_dyn | {bb['C_dyn']:.4f} +- {bb['C_dyn_sigma']:.4f} | "
