@@ -120,13 +120,16 @@ def write_campaign(out: Path, results: list[dict], fit_campaign, json_text) -> d
            "figure": fig.name}
     write_text(out / "campaign.json", json_text(doc))
     title = f"# Campaign: {len(rows)} drops of {len(camps)} model{'s' if len(camps) != 1 else ''}"
-    head = ("| drop | model | p (rps) | C_dyn (fit) | C_dyn, C_Lalpha at table value | "
-            "residual RMS (deg) | report |")
+    head = ("| drop | model | p (rps) | verdict | baseline C_dyn (fit) | baseline C_dyn, "
+            "C_Lalpha at table value | baseline residual RMS (deg) | report |")
     lines = [title, "", f"![{fig.stem}]({fig.name})", "", caption, "", head,
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|"]
+    verdicts = {r["id"]: r.get("verdict") for r in results}
     for r in rows:
         c = r["Cdyn_given_CLalpha"]
+        v = verdicts.get(r["drop"])
         lines.append(f"| {r['drop']} | {r['model']} | {r['p_rps']:.3f} | "
+                     f"{v.headline() if v is not None else ''} | "
                      f"{r['Cdyn']:.4f} +- {r['sigma']:.4f} | {c['value']:.4f} +- "
                      f"{c['sigma']:.4f} | {r['rms_deg']:.3f} | [{r['report']}]({r['report']}) |")
     lines += ["", "## Campaign fits (per model)", ""]
@@ -135,7 +138,10 @@ def write_campaign(out: Path, results: list[dict], fit_campaign, json_text) -> d
         if res is None:
             lines.append(f"- {m} (drops {', '.join(c['drops'])}): {c['note']}.")
             continue
-        par = ", ".join(f"{k} = {e.value:.4f} +- {e.sigma:.2g}" for k, e in res.params.items())
+        from annulus.report.drop import SPELLING
+
+        par = ", ".join(f"{SPELLING.get(k, k)} = {e.value:.4f} +- {e.sigma:.2g}"
+                        for k, e in res.params.items())
         extra = "; ".join(f"{k}: {v}" for k, v in res.not_identifiable.items())
         lines.append(f"- {m} (drops {', '.join(c['drops'])}): {par}"
                      f"{'' if res.converged else ' (did not converge)'}"
