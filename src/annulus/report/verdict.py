@@ -97,7 +97,10 @@ class Verdict:
 
     def markdown(self) -> list[str]:
         """report.md's first section (lines)."""
-        return ["## Verdict", "", f"**{self.headline()}**", "", *self.details(), ""]
+        out = ["## Verdict", "", f"**{self.headline()}**", ""]
+        for line in self.details():
+            out += [line, ""]
+        return out
 
     def to_json(self) -> dict:
         return {"named_causes": list(self.causes), "model": self.model,
