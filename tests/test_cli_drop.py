@@ -242,7 +242,7 @@ def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
     assert rows["drop26"]["p_rps"] == pytest.approx(2.61, abs=0.05)
     camp = doc["campaigns"]["model3"]
     assert camp["drops"] == ["drop16", "drop26"] and camp["campaign_fit"] is not None
-    assert set(camp["campaign_fit"]["params"]) == {"Cdyn", "Cmalpha", "CLalpha"}
+    assert set(camp["campaign_fit"]["params"]) == {"C_dyn", "C_malpha", "C_Lalpha"}
     assert doc["named_cause"] in ("magnus", "none")
     assert doc["named_cause"] == camp["diagnosis"]["named_cause"]
     assert {"cdyn_vs_roll", "gain", "evidence"} <= set(camp["diagnosis"])

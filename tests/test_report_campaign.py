@@ -82,7 +82,8 @@ def test_write_campaign_groups_by_model(tmp_path):
     on_disk = json.loads((tmp_path / "campaign.json").read_text())
     assert on_disk == json.loads(json.dumps(doc, default=float))
     assert [r["drop"] for r in on_disk["cdyn_vs_roll"]] == ["drop15", "drop23", "drop14"]
-    assert on_disk["campaigns"]["model1"]["campaign_fit"]["params"]["Cdyn"]["value"] == -0.13
+    assert on_disk["campaigns"]["model1"]["campaign_fit"]["params"]["C_dyn"]["value"] == -0.13
+    assert "Cdyn" not in json.dumps(on_disk)
     assert on_disk["campaigns"]["cone70"]["campaign_fit"] is None
     assert on_disk["cdyn_vs_roll"][0]["report"] == str(Path("drop15") / "report.md")
     md = (tmp_path / "campaign.md").read_text()

@@ -91,8 +91,8 @@ def comparison(drops: list[dict], results: Path) -> str:
     for d in drops:
         desc = load_description(d["path"])
         r = fitted.get(desc.id)
-        fit = f"{r['Cdyn']:.3f} +- {r['sigma']:.3f}" if r else "not analysed"
-        cond = (f"{r['Cdyn_given_CLalpha']['value']:.3f}" if r else "")
+        fit = f"{r['C_dyn']:.3f} +- {r['sigma']:.3f}" if r else "not analysed"
+        cond = (f"{r['C_dyn_given_C_Lalpha']['value']:.3f}" if r else "")
         eff = desc.effect + (" " + ", ".join(f"{k} {v:g}" for k, v in desc.params.items())
                              if desc.params else "")
         pr = f"{r['p_rps']:.3f}" if r else f"{desc.roll_rps:.2f} (true)"

@@ -10,15 +10,16 @@ campaign.json::
 
     {"named_cause": "magnus" | "none" (a dict per model when there are several),
      "cdyn_vs_roll": [{"drop", "model", "p_rps", "sigma_p_rps", "nominal_roll_rps",
-                       "Cdyn", "sigma", "Cdyn_given_CLalpha": {clalpha, value, sigma},
-                       "Cmalpha": {value, sigma}, "CLalpha": {value, sigma}, "rms_deg", "n",
+                       "C_dyn", "sigma" (of C_dyn: the baseline fit's),
+                       "C_dyn_given_C_Lalpha": {C_Lalpha, value, sigma},
+                       "C_malpha": {value, sigma}, "C_Lalpha": {value, sigma}, "rms_deg", "n",
                        "converged", "warnings", "report"}, ...],
      "campaigns": {"<model>": {"drops": [ids], "campaign_fit": {...} or null, "note": str,
                                "diagnosis": {named_cause, cdyn_vs_roll, baseline, extended,
                                              gain, evidence} or null}},
      "figure": "cdyn_vs_roll.png"}
 
-`campaign_fit` is `CampaignResult.to_json()` (params, correlation, per-drop release
+`campaign_fit` is `CampaignResult.to_json()` with the coefficients spelled as above (params, correlation, per-drop release
 conditions, convergence, what is not identifiable).
 """
 
@@ -118,6 +119,9 @@ def write_campaign(out: Path, results: list[dict], fit_campaign, json_text) -> d
            "campaigns": {m: {k: v for k, v in c.items() if k != "result"}
                          for m, c in camps.items()},
            "figure": fig.name}
+    from annulus.report.drop import spelled
+
+    doc = spelled(doc)   # the coefficients as users read them: C_dyn, C_malpha, C_Lalpha
     write_text(out / "campaign.json", json_text(doc))
     title = f"# Campaign: {len(rows)} drops of {len(camps)} model{'s' if len(camps) != 1 else ''}"
     head = ("| drop | model | p (rps) | verdict | baseline C_dyn (fit) | baseline C_dyn, "

@@ -61,7 +61,8 @@ def metadata(drop: str, model: str, digest: str | None) -> dict:
 # the coefficients' one spelling in what users read (the code's names on the left)
 SPELLING = {"Cdyn": "C_dyn", "Cmalpha": "C_malpha", "CLalpha": "C_Lalpha", "CD": "C_D",
             "Cmpalpha": "C_mpalpha", "Clp": "C_lp", "cdyn": "C_dyn", "clalpha": "C_Lalpha",
-            "cdyn_given_clalpha": "C_dyn_given_C_Lalpha", "clalpha_prior": "C_Lalpha_prior",
+            "cdyn_given_clalpha": "C_dyn_given_C_Lalpha", "Cdyn_given_CLalpha": "C_dyn_given_C_Lalpha",
+            "clalpha_prior": "C_Lalpha_prior",
             "profile_cdyn": "profile_C_dyn"}
 
 
