@@ -219,3 +219,22 @@ def test_a_singular_covariance_gives_no_runtime_warning(monkeypatch):
                            "alpha0_x_deg": 4.0, "alpha0_y_deg": 0.0},
                      EXTENSIONS["none"], max_nfev=3)   # filterwarnings=error: no warning
     assert f.cdyn_given_clalpha[0] == f.theta["Cdyn"]
+
+
+def test_progress_off_a_terminal_is_a_plain_line_now_and_then():
+    import io
+
+    from annulus.progress import Progress
+
+    s = io.StringIO()
+    with Progress(None, "annulus-drop: d: tracking", stream=s, every_s=3600) as bar:
+        bar.add_total(100)
+        bar.update(40)
+        bar.update(60)
+    assert s.getvalue().splitlines() == [s.getvalue().splitlines()[0]]  # only the last count
+    assert s.getvalue().startswith("annulus-drop: d: tracking: 100/100 frames, ")
+    s = io.StringIO()
+    with pytest.raises(ValueError), Progress(10, "x", stream=s, every_s=3600) as bar:
+        bar.update(3)
+        raise ValueError
+    assert s.getvalue() == ""   # an error's line stays the last word
