@@ -29,8 +29,10 @@ def short_drop(tmp_path_factory):
 
 
 OUTPUTS = ("tracks/mitchel10.csv", "tracks/milliken6.csv", "fused.csv", "bias.json", "fit.json",
-           "report.md", "alpha_vs_impact.png", "alpha_beta.png", "residuals.png",
-           "diagnosis.json", "diagnosis.png")
+           "report.md", "verdict.png", "alpha_vs_impact.png", "alpha_beta.png", "residuals.png",
+           "diagnosis.json", "diagnosis.png", "verdict.pdf", "alpha_vs_impact.pdf",
+           "alpha_beta.pdf", "residuals.pdf", "diagnosis.pdf")
+META = ("drop", "model", "annulus_version", "schema_version", "inputs_digest")
 
 
 @pytest.fixture(scope="module")
@@ -41,21 +43,37 @@ def first_run(short_drop, tmp_path_factory):
 
 
 def test_drop_outputs(first_run):
+    import os
+
     from rerun.chunk import RrdReader
 
+    import annulus
+
     res = first_run
+    mask = os.umask(0o022)
+    os.umask(mask)
     for f in (*OUTPUTS, "drop.rrd"):
         assert (res / f).is_file(), f
+        assert (res / f).stat().st_mode & 0o777 == 0o666 & ~mask, f  # as open() makes them
     fused = pd.read_csv(res / "fused.csv")
     assert list(fused.columns) == ["t_s", "x_ft", "speed_fps", "alpha_t_deg", "sigma_alpha_deg",
                                    "phase_deg", "roll_deg", "p_rps", "n_cameras",
                                    "sigma_phase_deg", "cg_x_ft", "cg_y_ft", "cg_z_ft",
                                    "sigma_cg_lateral_ft"]
     fit = json.loads((res / "fit.json").read_text())
+    diag = json.loads((res / "diagnosis.json").read_text())
+    for doc in (fit, diag):
+        assert list(doc)[:5] == list(META)
+        assert doc["drop"] == "drop16" and doc["model"] == "model3"
+        assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
+        assert len(doc["inputs_digest"]) == 64
+    assert diag["inputs_digest"] == fit["inputs_digest"]
+    assert diag["verdict"]["model"] in ("baseline", "extended")
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit
-    assert set(fit["params"]["Cdyn"]) >= {"value", "sigma"}
-    diag = json.loads((res / "diagnosis.json").read_text())
+    assert set(fit["params"]["C_dyn"]) >= {"value", "sigma"}
+    assert {"C_malpha", "C_Lalpha"} <= set(fit["params"]) and "C_D" in fit["fixed"]
+    assert "Cdyn" not in json.dumps(fit) and "C_dyn_given_C_Lalpha" in fit
     assert {"named_cause", "baseline", "extended", "gain", "candidates", "evidence"} <= set(diag)
     assert {"rms_deg", "C_dyn"} <= set(diag["baseline"]) and isinstance(diag["evidence"], str)
     assert all({"effect", "delta_bic"} <= set(c) for c in diag["candidates"])
@@ -63,18 +81,25 @@ def test_drop_outputs(first_run):
         assert {"effect", "params", "rms_deg", "C_dyn"} <= set(diag["extended"])
         assert {"rms_ratio", "delta_bic"} <= set(diag["gain"])
     report = (res / "report.md").read_text()
+    assert report.splitlines()[2] == "## Verdict"
+    assert report.index("![verdict](verdict.png)") < report.index("![alpha_vs_impact]")
+    assert diag["verdict"]["headline"] in report
     assert "C_dyn" in report and "![alpha_vs_impact](alpha_vs_impact.png)" in report
     assert "## Discrepancy diagnosis" in report and "![diagnosis](diagnosis.png)" in report
     reader = RrdReader(res / "drop.rrd")
     assert reader.blueprints(), "no default blueprint"
     paths = {str(p) for p in reader.store().schema().entity_paths()}
     for p in ("/track/alpha_t/fused", "/track/alpha_t/mitchel10", "/track/phase/fused",
-              "/track/roll/milliken6", "/sim/alpha_t", "/sim/phase", "/sim/roll",
+              "/track/roll/milliken6", "/track/roll_rate/milliken6", "/track/roll_rate/fused",
+              "/sim/alpha_t/baseline", "/sim/phase/baseline", "/sim/roll_rate/baseline",
               "/camera/mitchel10/image", "/camera/mitchel10/annulus", "/camera/mitchel10/light",
               "/camera/milliken6/image", "/camera/milliken6/fiducial", "/world/body",
               "/world/body/shape/mesh", "/world/sim_body", "/world/path/measured",
               "/world/path/sim", "/world/cameras", "/world/building/net"):
         assert p in paths, p
+    if diag["extended"] is not None:
+        assert {"/sim/alpha_t/extended", "/sim/roll_rate/extended"} <= paths
+    assert "property:verdict:headline" in reader.store().schema().column_names()
 
 
 @pytest.fixture
@@ -138,9 +163,11 @@ def test_changed_frame_retracks_only_its_clip(first_run, short_drop, tmp_path, c
     n = len(list((res / ".cache" / "fit").glob("*.json"))) - 1
     assert counted == {"track": ["milliken6"], "fit": n, "diagnose": n} and n in (0, 1)
     assert len(list((res / ".cache" / "diagnose").glob("*.json"))) == 1 + n
-    if n == 0:
+    if n == 0:  # the same results, from changed footage
         for f in ("fit.json", "diagnosis.json"):
-            assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+            new, old = (json.loads((r / f).read_text()) for r in (res, first_run))
+            assert new.pop("inputs_digest") != old.pop("inputs_digest")
+            assert new == old, f
 
 
 def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_path,
@@ -149,10 +176,12 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
     --workers 2) and in this process (as with one): the same files as first_run's, byte for
     byte."""
     from annulus.cache import DropStages
-    from annulus.cli.drop import _json, _speed
+    from annulus.cli.drop import _speed
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
     from annulus.match import DropData
+    from annulus.report.drop import diagnosis_document, fit_document, json_text
+    from annulus.report.verdict import of_results
 
     submitted = []
     real = DropStages.local_pool
@@ -181,8 +210,10 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
         fit = st.fit(data, profile=True)
         assert [h[0] for h in st.cache.hits] == ["track", "track"]
         assert {mi[0] for mi in st.cache.misses} == {"fuse", "fit", "diagnose"}
-        assert _json(fit.to_json()) == (first_run / "fit.json").read_text(), pool
-        assert _json(diag.to_json()) == (first_run / "diagnosis.json").read_text(), pool
+        meta = {k: json.loads((first_run / "fit.json").read_text())[k] for k in META}
+        assert json_text(fit_document(fit, meta)) == (first_run / "fit.json").read_text(), pool
+        doc = diagnosis_document(diag, meta, of_results(fit, diag, m.id))
+        assert json_text(doc) == (first_run / "diagnosis.json").read_text(), pool
         if pool:
             assert submitted.count("fit_drop") == 1, submitted
             assert submitted.count("_fit_extension") >= 8, submitted
@@ -213,7 +244,7 @@ def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
     assert rows["drop26"]["p_rps"] == pytest.approx(2.61, abs=0.05)
     camp = doc["campaigns"]["model3"]
     assert camp["drops"] == ["drop16", "drop26"] and camp["campaign_fit"] is not None
-    assert set(camp["campaign_fit"]["params"]) == {"Cdyn", "Cmalpha", "CLalpha"}
+    assert set(camp["campaign_fit"]["params"]) == {"C_dyn", "C_malpha", "C_Lalpha"}
     assert doc["named_cause"] in ("magnus", "none")
     assert doc["named_cause"] == camp["diagnosis"]["named_cause"]
     assert {"cdyn_vs_roll", "gain", "evidence"} <= set(camp["diagnosis"])
@@ -258,3 +289,25 @@ def test_one_worker_gives_the_files_of_two(first_run, short_drop, tmp_path):
     for f in ("fused.csv", "fit.json", "diagnosis.json", "tracks/mitchel10.csv",
               "tracks/milliken6.csv"):
         assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
+
+
+def test_python_api_returns_tables_and_results(first_run, short_drop, tmp_path):
+    """annulus.analyse (its stages from first_run's cache) and annulus.track: DataFrames and
+    the fit, the diagnosis, the verdict and report.md."""
+    import annulus
+    from annulus.diagnose.select import Diagnosis
+    from annulus.match import FitResult
+
+    res = tmp_path / "res"
+    shutil.copytree(first_run / ".cache", res / ".cache")
+    r = annulus.analyse(short_drop / "manifest.toml", out=res)
+    assert isinstance(r.fused, pd.DataFrame) and "alpha_t_deg" in r.fused
+    assert set(r.tracks) == {"mitchel10", "milliken6"}
+    assert all(isinstance(t, pd.DataFrame) for t in r.tracks.values())
+    assert isinstance(r.fit, FitResult) and isinstance(r.diagnosis, Diagnosis)
+    assert r.report_path == res / "report.md" and r.report_path.is_file()
+    assert r.verdict.text().startswith("== drop16: verdict ==\nCause: ")
+    t = annulus.track(short_drop / "clips" / "milliken6", camera="milliken6")
+    assert isinstance(t, pd.DataFrame)
+    assert list(t.columns) == list(r.tracks["milliken6"].columns)
+    assert (t.status == "ok").sum() >= 100

@@ -8,7 +8,7 @@ import io
 import sys
 from pathlib import Path
 
-from annulus.cli.common import guarded
+from annulus.cli.common import guarded, make_parser
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
 from annulus.footage.manifest import read_manifest
@@ -17,20 +17,16 @@ from annulus.world.fields import load_toml
 from annulus.world.registry import Model, camera_profiles, model
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        raise InputError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="annulus-track", description=__doc__)
+    p = make_parser("annulus-track", __doc__,
+                    "annulus-track out/demo/clips/mitchel10 --camera mitchel10 --out m10.csv")
     p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif + camera.toml) or video")
     p.add_argument("--camera", choices=sorted(camera_profiles()),
                    help="camera profile; checked against the clip's camera.toml")
-    p.add_argument("--model", help="model id (default: from the drop manifest naming the clip)")
-    p.add_argument("--out", help="CSV file (default: stdout)")
+    p.add_argument("--model", help="model id (none: from the drop manifest naming the clip)")
+    p.add_argument("--out", help="CSV file (none: stdout)")
     p.add_argument("--rerun", metavar="RRD", help="write a rerun recording")
-    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1, help="worker processes")
     return p
 
 
@@ -71,11 +67,15 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("clip not found", clip)
     spec = camera_for_clip(clip if clip.is_dir() else clip.parent, a.camera)
     m = model_for_clip(clip, a.model)
+    from annulus.progress import Progress
     from annulus.track.run import track_clip
 
-    # progress only on a terminal: in logs and pipes stderr keeps to notes and errors
-    res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
-                            progress=sys.stderr.isatty())
+    # a bar on a terminal only: in logs and pipes stderr keeps to notes and errors (one
+    # clip; annulus-drop's progress lines cover the minutes of a whole drop)
+    with Progress(None, f"annulus-track: {clip.name}", unit="frame",
+                  enabled=sys.stderr.isatty()) as bar:
+        res, jpegs = track_clip(clip, spec, m, workers=a.workers, jpeg=bool(a.rerun),
+                                progress=bar)
     buf = io.StringIO()
     res.table.to_csv(buf, index=False, float_format="%.6g", lineterminator="\n")
     if a.out:
