@@ -140,6 +140,7 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
               (f"Baseline C_dyn = {cd.value:.4f} +- {cd.sigma:.4f}, baseline C_malpha = "
                f"{cm.value:.4f} +- {cm.sigma:.4f}; residual RMS {fit.rms_deg:.3f} deg over "
                f"{fit.n} samples{'' if fit.converged else ' (fit did not converge)'}."), ""]
+    lines += aero_section(fit, m.model, data, out, figs)
     lines += [f"**Warning:** {w}." for w in fit.warnings]
     lines += [f"Not identifiable: {k} ({v_})." for k, v_ in fit.not_identifiable.items()]
     lines += [""]
@@ -156,6 +157,36 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
     lines += diagnosis_section(diag, m.model, speed_fps, out)
     write_text(out / "report.md", "\n".join(lines))
     return v
+
+
+def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
+    """report.md's aerodynamics from the data: the fitted C_D, C_Lalpha, C_malpha beside
+    the table's nominal values (the difference in sigmas), what carried each, and the swerve
+    figure (appended to `figs`)."""
+    from annulus.match.forward import predict_obs
+    from annulus.report import figures
+
+    rows = ["| coefficient | fitted | table (nominal) | difference |", "|---|---|---|---|"]
+    for k in ("CD", "CLalpha", "Cmalpha"):
+        e, nom = fit.params[k], float(getattr(model, k))
+        z = (e.value - nom) / e.sigma if e.sigma > 0 else math.nan
+        rows.append(f"| {SPELLING[k]} | {e.value:.4f} +- {e.sigma:.4f} | {nom:.4f} | "
+                    f"{100 * (e.value / nom - 1):+.1f} % ({z:+.1f} sigma) |")
+    ch = fit.channels
+    carried = ["the complex yaw"] + (["the c.g.'s swerve"] if "lateral_path" in ch else []) \
+        + (["the fall (C_D)"] if "fall" in ch else [])
+    lines = ["### Aerodynamics from the data", "",
+             ("Fitted with " + ", ".join(carried) + "; the table's values enter only as weak "
+              "priors (3 %, 15 %, 5 % of nominal)."), "", *rows, ""]
+    if "lateral_path" not in ch:
+        lines += [("No c.g. path in the track: C_Lalpha rests on its table prior, and "
+                   "C_dyn's sigma carries that prior's width."), ""]
+    elif data is not None and data.has_path:
+        _, sim = predict_obs(data, fit.theta)
+        if sim is not None:
+            figs.append(figures.swerve(data.cg_t_s, data.cg_xy_ft, sim, data.cg_sigma_ft,
+                                       out / "swerve.png"))
+    return lines
 
 
 def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:

@@ -122,6 +122,29 @@ def residuals(t: np.ndarray, r_deg: np.ndarray, lines_hz: dict[str, float], path
     return _save(fig, path), text
 
 
+def swerve(t: np.ndarray, obs_xy: np.ndarray, sim_xy: np.ndarray, sigma: np.ndarray,
+           path: Path) -> tuple[Path, str]:
+    """The c.g.'s lateral path (ft, B) measured and fitted, each less the best straight line
+    through the measured one's difference from the fit (what the fit itself removes)."""
+    tt = t - t.mean()
+    A = np.column_stack([np.ones_like(tt), tt]) / sigma[:, None]
+    line = np.column_stack([np.ones_like(tt), tt]) @ np.linalg.lstsq(
+        A, (obs_xy - sim_xy) / sigma[:, None], rcond=None)[0]
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    for k, (ax, name) in enumerate(zip(axes, ("x", "y"))):
+        ax.plot(t, 12 * (obs_xy[:, k] - line[:, k]), lw=0.7, label="measured (fused)")
+        ax.plot(t, 12 * sim_xy[:, k], lw=1.0, ls="--", label="fitted 6-DOF")
+        ax.set_ylabel(f"c.g. {name} (in)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("time since release (s)")
+    text = ("The swerve: the c.g.'s lateral path, measured (fused cameras, less the best "
+            "straight line, which the fit does not ask the lift to explain) and the fitted "
+            "6-DOF's. The lift turns with the precession and the path circles with it; its "
+            "size carries C_Lalpha.")
+    return _save(fig, path), text
+
+
 def _spectrum_panel(ax, series, lines_hz: dict[str, float]) -> None:
     """Signed-frequency amplitude spectra (diagnose.residuals.signed_spectrum) of complex
     series [(t, z, label, colour)], the body's own rates marked."""
