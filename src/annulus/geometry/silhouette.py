@@ -25,12 +25,13 @@ NOSE_RADIUS_IN = 1.75
 IN_FT = 1.0 / 12.0
 
 
-def meridian(model: Model, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+def meridian(model: Model, n: int = 24,
+             nose_radius_in: float = NOSE_RADIUS_IN) -> tuple[np.ndarray, np.ndarray]:
     """Meridian points (s, rho), inches: s forward of the base plane along x_b, rho from the
     axis. Base rim (or shoulder arc), cone, spherical nose cap, nose tip."""
     th = math.radians(model.half_angle_deg)
     rb = model.d_in / 2.0
-    sc = model.nose_to_base_in - NOSE_RADIUS_IN  # nose sphere centre
+    sc = model.nose_to_base_in - nose_radius_in  # nose sphere centre
     e = model.edge_radius_in
     pts: list[tuple[float, float]] = []
     s_cone0 = 0.0
@@ -40,11 +41,11 @@ def meridian(model: Model, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
         s_cone0 = e + e * math.sin(th)
     else:
         pts.append((0.0, rb))
-    s_t = sc + NOSE_RADIUS_IN * math.sin(th)
+    s_t = sc + nose_radius_in * math.sin(th)
     for s in np.linspace(s_cone0, s_t, n):
         pts.append((s, max(rb - s * math.tan(th), 0.0)))
     for a in np.linspace(math.pi / 2 - th, 0.0, n):
-        pts.append((sc + NOSE_RADIUS_IN * math.cos(a), NOSE_RADIUS_IN * math.sin(a)))
+        pts.append((sc + nose_radius_in * math.cos(a), nose_radius_in * math.sin(a)))
     P = np.array(pts)
     return P[:, 0], P[:, 1]
 

@@ -26,12 +26,13 @@ motion_blur = true        # average over the 180-deg shutter's exposure (false: 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from annulus.errors import InputError
 from annulus.physics.effects import apply_effect, effect, resolve_params
 from annulus.physics.sixdof import SimParams
+from annulus.synth.scene import SideLook
 from annulus.world.fields import Table, load_toml
 from annulus.world.registry import Model, model
 
@@ -67,6 +68,7 @@ class DropDescription:
     effect_params: tuple[tuple[str, float], ...] = ()  # resolved, defaults filled in
     film: Film = field(default_factory=Film)
     source: str | None = None  # the TOML file it came from
+    side_look: SideLook | None = None  # tests: side footage unlike the reader's model
 
     @property
     def effect_kind(self) -> str:
@@ -174,4 +176,6 @@ def description_dict(d: DropDescription) -> dict:
     out["effect"] = {"name": d.effect, "params": dict(d.effect_params)}
     out["film"] = {"defects": d.film.defects, "bit_depth": d.film.bit_depth,
                    "motion_blur": d.film.motion_blur}
+    if d.side_look is not None:
+        out["side_look"] = {k: v for k, v in asdict(d.side_look).items() if v is not None}
     return out

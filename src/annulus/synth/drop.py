@@ -44,7 +44,7 @@ import multiprocessing as mp
 import os
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -136,7 +136,7 @@ def make_body(desc: DropDescription) -> Body:
     off, az = 0.0, 0.0
     if desc.effect == "light_offset":
         off, az = desc.params["offset_in"], desc.params["az_deg"]
-    return Body(traj, desc.model, off, az)
+    return Body(traj, desc.model, off, az, desc.side_look)
 
 
 def _frames_between(t_start: float, fps: float, a: float, b: float) -> np.ndarray:
@@ -198,6 +198,9 @@ def plan_camera(desc: DropDescription, body: Body, profile: str,
     release_frame = int(math.floor(-t_start * fps))  # the frame exposed across t = 0 (or last before)
     film = plan_film(desc.film.defects, desc.seed, profile, data, np.concatenate([rel, data]),
                      release_frame, spec.intrinsics.picture_columns)
+    look = desc.side_look
+    if spec.kind == "side" and look is not None and look.lens_sigma_px is not None:
+        film = replace(film, lens_sigma_px=float(look.lens_sigma_px))
     return CameraPlan(profile, stated, true, fps, t_start, sigma, rel, data,
                       np.concatenate([rel, frames_data]), film)
 

@@ -109,7 +109,7 @@ class CameraRenderer:
         # points whose image motion bounds the sampling: rims, bar corners, light (body, ft)
         self._marks = np.vstack([rim * w.annulus_outer_radius_in, rim * w.annulus_inner_radius_in,
                                  bar]) * IN
-        self._surface = surface_points_body(body.model)
+        self._surface = surface_points_body(body.model, look=body.look)
         self.lamp_uv = self.cam.project(np.asarray(spec.marks.release_lamp_ft, float))
 
     # ------------------------------------------------------------ static background
@@ -258,23 +258,48 @@ class CameraRenderer:
         c = self.body.base_centre(s)
         P = c[:, None, :] + np.einsum("nij,mj->nmi", s.R, self._surface)
         uv = self.cam.project(P)
-        roi = self._roi(uv, 2.0)
+        look = self.body.look
+        roi = self._roi(uv, 2.0 + 8.0 * look.edge_soft_px)
         if roi is None:
             return
         u0, u1, v0, v1 = roi
-        S = SIDE_SUPERSAMPLE
-        cov = np.zeros(((v1 - v0) * S, (u1 - u0) * S), np.float32)
-        layer = np.zeros_like(cov, dtype=np.uint8)
-        shift = 4
         n = len(s.t)
-        for k in range(n):
-            # supersampled coordinates: sub-pixel centres at u - 0.5 + (i + 0.5)/S
-            q = (uv[k] - [u0, v0] + 0.5) * S - 0.5
-            hull = cv2.convexHull(np.round(q * (1 << shift)).astype(np.int32))
-            layer[:] = 0
-            cv2.fillConvexPoly(layer, hull, 1, lineType=cv2.LINE_8, shift=shift)
-            cov += layer
-        cov = cov.reshape(v1 - v0, S, u1 - u0, S).mean(axis=(1, 3)) / n
+        if look.edge_soft_px > 0:
+            cov = _soft_coverage(uv, roi, look.edge_soft_px)
+        else:
+            S = SIDE_SUPERSAMPLE
+            cov = np.zeros(((v1 - v0) * S, (u1 - u0) * S), np.float32)
+            layer = np.zeros_like(cov, dtype=np.uint8)
+            shift = 4
+            for k in range(n):
+                # supersampled coordinates: sub-pixel centres at u - 0.5 + (i + 0.5)/S
+                q = (uv[k] - [u0, v0] + 0.5) * S - 0.5
+                hull = cv2.convexHull(np.round(q * (1 << shift)).astype(np.int32))
+                layer[:] = 0
+                cv2.fillConvexPoly(layer, hull, 1, lineType=cv2.LINE_8, shift=shift)
+                cov += layer
+            cov = cov.reshape(v1 - v0, S, u1 - u0, S).mean(axis=(1, 3)) / n
+        if look.edge_gamma != 1.0:
+            cov = np.clip(cov, 0.0, 1.0) ** np.float32(look.edge_gamma)
         sil = DN_PER_REFLECTANCE * WORLD.side_silhouette_reflectance
         roi_img = img[v0:v1, u0:u1]
         roi_img += cov * (sil - roi_img)
+
+
+def _soft_coverage(uv: np.ndarray, roi: tuple[int, int, int, int], soft_px: float) -> np.ndarray:
+    """Mean over the samples (n, m, 2 image points) of a logistic ramp of scale `soft_px` in
+    the signed distance of each pixel centre to the points' convex hull (the largest of the
+    distances to the edges' lines: exact inside and along the edges)."""
+    u0, u1, v0, v1 = roi
+    vv, uu = np.mgrid[v0:v1, u0:u1]
+    p = np.column_stack([uu.ravel(), vv.ravel()]).astype(float)
+    cov = np.zeros(len(p))
+    for k in range(len(uv)):
+        h = cv2.convexHull(uv[k].astype(np.float32)).reshape(-1, 2).astype(float)
+        e = np.roll(h, -1, axis=0) - h
+        area2 = float(np.sum(h[:, 0] * np.roll(h[:, 1], -1) - np.roll(h[:, 0], -1) * h[:, 1]))
+        nrm = np.column_stack([e[:, 1], -e[:, 0]]) * (1.0 if area2 > 0 else -1.0)
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        d = (p @ nrm.T - np.einsum("ij,ij->i", h, nrm)[None, :]).max(axis=1)
+        cov += 0.5 * (1.0 - np.tanh(0.5 * d / soft_px))
+    return (cov / len(uv)).reshape(v1 - v0, u1 - u0).astype(np.float32)

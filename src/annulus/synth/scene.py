@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from annulus.geometry.camera import Camera, look_at_rotation
 from annulus.geometry.conic import circle_conic, conic_to_ellipse
-from annulus.geometry.silhouette import meridian
+from annulus.geometry.silhouette import NOSE_RADIUS_IN, meridian
 from annulus.physics.rigid import axis_angle_matrix
 from annulus.physics.sixdof import Trajectory
 from annulus.world.registry import WORLD, CameraSpec, Model, Pose
@@ -44,6 +44,44 @@ def rng_for(seed: int, *keys: str | int) -> np.random.Generator:
     """A generator determined by the drop seed and a path of keys (camera, purpose, frame)."""
     ent = [int(seed)] + [stable_id(k) if isinstance(k, str) else int(k) for k in keys]
     return np.random.default_rng(np.random.SeedSequence(ent))
+
+
+@dataclass(frozen=True)
+class SideLook:
+    """How side-camera footage may differ from the reader's own model where WORLD.md leaves
+    it open (for tests of the reader; the default changes nothing, and nothing of it reaches
+    the clips' sidecars or the manifest).
+
+    The outline: offsets to the base radius, the nose cap's radius, the cone's half angle,
+    the base edge's rounding radius (a sharp edge takes a positive one as a small rounding)
+    and the nose-to-base length; the base plane stays where the c.g. and the bench put it.
+    The edge: `edge_soft_px` > 0 draws each sub-exposure sample's edge as a logistic ramp of
+    that scale in the signed distance to the outline (not the area coverage), and
+    `edge_gamma` != 1 maps the pixel's coverage c to c ** gamma (an edge profile that is not
+    symmetric about the outline). `lens_sigma_px` replaces the film's lens blur (WORLD.md:
+    0.6-1.2 px) on side cameras."""
+
+    base_radius_in: float = 0.0
+    nose_radius_in: float = 0.0
+    half_angle_deg: float = 0.0
+    edge_radius_in: float = 0.0
+    nose_to_base_in: float = 0.0
+    edge_soft_px: float = 0.0
+    edge_gamma: float = 1.0
+    lens_sigma_px: float | None = None
+
+    @property
+    def outline_changed(self) -> bool:
+        return any((self.base_radius_in, self.nose_radius_in, self.half_angle_deg,
+                    self.edge_radius_in, self.nose_to_base_in))
+
+    def outline_model(self, model: Model) -> Model:
+        """The model with the outline's offsets (its c.g. distance from the base is not
+        used: the body keeps the true model's)."""
+        return replace(model, d_in=model.d_in + 2.0 * self.base_radius_in,
+                       half_angle_deg=model.half_angle_deg + self.half_angle_deg,
+                       edge_radius_in=max(model.edge_radius_in + self.edge_radius_in, 0.0),
+                       nose_to_base_in=model.nose_to_base_in + self.nose_to_base_in)
 
 
 @dataclass(frozen=True)
@@ -74,9 +112,10 @@ class Body:
     """A simulated drop's body: states at any time and the points the cameras see."""
 
     def __init__(self, traj: Trajectory, model: Model, light_offset_in: float = 0.0,
-                 light_offset_az_deg: float = 0.0):
+                 light_offset_az_deg: float = 0.0, look: SideLook | None = None):
         self.traj = traj
         self.model = model
+        self.look = look or SideLook()
         self.cg_to_base_ft = model.cg_to_base_ft
         self.light_depth_ft = model.light_depth_in * IN
         az = math.radians(light_offset_az_deg)
@@ -161,17 +200,22 @@ WORLD_RADII_IN = (WORLD.annulus_inner_radius_in, WORLD.annulus_outer_radius_in)
 # ---------------------------------------------------------------- the body's outline
 
 
-def body_profile(model: Model, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+def body_profile(model: Model, n: int = 24,
+                 look: SideLook | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Meridian of the body of revolution, (s, rho) in inches (`geometry.silhouette.meridian`:
-    one outline for the renderer and the side-camera reader), closed at the base centre so
-    the convex hull of its surface points is the whole body."""
-    s, rho = meridian(model, n)
+    one outline for the renderer and the side-camera reader, unless `look` changes it),
+    closed at the base centre so the convex hull of its surface points is the whole body."""
+    if look is not None and look.outline_changed:
+        s, rho = meridian(look.outline_model(model), n, NOSE_RADIUS_IN + look.nose_radius_in)
+    else:
+        s, rho = meridian(model, n)
     return np.append(s, 0.0), np.append(rho, 0.0)
 
 
-def surface_points_body(model: Model, n_az: int = 48) -> np.ndarray:
+def surface_points_body(model: Model, n_az: int = 48,
+                        look: SideLook | None = None) -> np.ndarray:
     """Points on the body's surface (m, 3) in body axes relative to the base centre, ft."""
-    s, rho = body_profile(model)
+    s, rho = body_profile(model, look=look)
     az = np.linspace(0.0, 2 * math.pi, n_az, endpoint=False)
     pts = np.empty((len(s), n_az, 3))
     pts[..., 0] = s[:, None]
