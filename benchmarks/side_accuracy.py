@@ -32,7 +32,6 @@ import numpy as np
 import pandas as pd
 
 from annulus.geometry.camera import Camera
-from annulus.physics.sixdof import simulate
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
 from annulus.synth.scene import SideLook
@@ -84,7 +83,7 @@ def run_pass(desc, profile: str, span: float | None = None):
 
 def score(table: pd.DataFrame, plan, desc) -> dict:
     cp = plan.cameras[0]
-    sim = simulate(desc.sim_params())
+    sim = plan.body.traj
     t = np.arange(0.0, sim.t_net_s, 0.002)
     r, v, _, _ = sim.states_at(t)
 

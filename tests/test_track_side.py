@@ -17,9 +17,12 @@ from annulus.footage.sidecar import read_sidecar
 from annulus.geometry.camera import Camera
 from annulus.geometry.silhouette import clip_rect, moments, outline
 from annulus.synth.description import load_description
-from annulus.synth.drop import plan_drop, render_drop
+from annulus.synth.drop import ClipRenderer, plan_drop, render_drop, side_view_interval
+from annulus.synth.scene import SideLook, surface_points_body
+from annulus.track.measure import measure_side
 from annulus.track.run import track_clip
 from annulus.track.side import SIDE_COLUMNS, measure_silhouette, place_cg, side_geometry, station
+from annulus.track.side_weave import reference
 from annulus.world.registry import camera_profile, model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -204,3 +207,82 @@ def test_annulus_track_reads_a_side_clip(side_render, tmp_path, capsys):
     assert list(tab.columns[:len(SIDE_COLUMNS)]) == SIDE_COLUMNS
     assert (tab.status == "ok").sum() == (res.table.status == "ok").sum()
     assert "station at t =" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- footage unlike the reader's
+
+
+def test_side_look_changes_only_what_it_names():
+    assert np.array_equal(surface_points_body(M3), surface_points_body(M3, look=SideLook()))
+    pts = surface_points_body(M3, look=SideLook(base_radius_in=0.02, nose_to_base_in=-0.02))
+    rho = np.hypot(pts[:, 1], pts[:, 2]) * 12
+    assert rho.max() - np.hypot(*surface_points_body(M3)[:, 1:].T).max() * 12 == \
+        pytest.approx(0.02, abs=1e-9)
+    assert pts[:, 0].max() * 12 == pytest.approx(M3.nose_to_base_in - 0.02, abs=1e-9)
+    assert pts[:, 0].min() == 0.0                # the base plane stays where the bench puts it
+
+
+def _read_pass(desc, profile, span):
+    """The middle `span` of a side camera's pass, rendered in memory and read frame by frame
+    with the tracker's reader (gate weave against the first release frame); the c.g. placed
+    with the true lateral position and axis at the true stamps. (geometry table, trajectory)"""
+    plan0 = plan_drop(desc, [profile])
+    a, b = side_view_interval(plan0.cameras[0].true, plan0.body)
+    mid, half = 0.5 * (a + b), 0.5 * span * (b - a)
+    plan = plan_drop(desc, [profile], (mid - half, mid + half))
+    cp = plan.cameras[0]
+    cr = ClipRenderer(cp, plan.body, desc)
+    intr = cp.stated.intrinsics
+    ref = reference(cr.frame(int(cp.release_frames[0]))[0].astype(np.float32),
+                    intr.picture_columns, intr.principal_point_px)
+    rows = []
+    for k in cp.frames[len(cp.release_frames):]:
+        img, tr = cr.frame(int(k))
+        if tr["damaged"]:
+            continue
+        cols, status = measure_side(img.astype(np.float32), intr.picture_columns, ref,
+                                    intr.principal_point_px)
+        rows.append({"frame": int(k), "t_s": tr["t_s"], "status": status, **cols})
+    traj = plan.body.traj
+
+    def lateral(tt):
+        return tuple(traj.states_at(np.array([tt]))[0][0, :2])
+
+    def axis(tt):
+        return traj.states_at(np.array([tt]))[2][0][:, 0]
+
+    g = side_geometry(pd.DataFrame(rows), Camera.from_spec(cp.stated), desc.model,
+                      intr.picture_columns, lateral, axis)
+    return g, traj
+
+
+TOL = 0.02  # in: a careful machinist's tolerance on the outline
+SLANT_DEG = math.degrees(TOL / ((7.0 - 1.75) / math.sin(math.radians(60.0))))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mid,profile,seed,look", [
+    ("model3", "side356", 31, SideLook(TOL, -TOL, SLANT_DEG, TOL, -TOL, edge_soft_px=0.5,
+                                       lens_sigma_px=1.2)),
+    ("model3", "side154", 32, SideLook(-TOL, TOL, -SLANT_DEG, -TOL, TOL, edge_gamma=1.4,
+                                       lens_sigma_px=0.6, wall_texture=0.3)),
+    ("model1", "side356", 33, SideLook(-TOL, -TOL, 0.0, TOL, TOL, edge_soft_px=0.3,
+                                       edge_gamma=0.7, lens_sigma_px=1.0)),
+])
+def test_side_speed_and_heights_on_footage_unlike_the_readers_outline(mid, profile, seed, look):
+    """The outline off by the tolerance everywhere at once (a sharp edge rounded by it), an
+    edge drawn as another profile (a logistic ramp, a gamma on the coverage), lens blur at
+    both ends of WORLD.md's range, motion blur: the station speed stays within 0.05 % of the
+    truth (the fall channel's budget is 0.1 %) and the heights within 0.05 ft."""
+    d = load_description(ROOT / "pipelines" / "drop16.toml")
+    d = replace(d, model=model(mid), effect="none", effect_params=(), seed=seed,
+                side_look=look)
+    g, traj = _read_pass(d, profile, 0.7)
+    ok = g[g.status == "ok"]
+    assert len(ok) > 40
+    r = traj.states_at(ok.t_s.to_numpy())[0]
+    assert np.max(np.abs(ok.z_ft - r[:, 2])) < 0.05
+    st = station(g, profile)
+    rs, vs, _, _ = traj.states_at(np.array([st.t_s]))
+    assert abs(st.speed_fps / np.linalg.norm(vs[0]) - 1) < 5e-4
+    assert abs(st.z_ft - rs[0, 2]) < 0.03

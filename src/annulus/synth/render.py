@@ -134,6 +134,10 @@ class CameraRenderer:
                 self._bg = kernels.wall_background(
                     c.R, c.C, c.f_px, c.cx, c.cy, c.k1, self.width, self.height, 0, p0, n, e1,
                     WORLD.side_wall_reflectance, DN_PER_REFLECTANCE)
+                f = self.body.look.wall_texture
+                if f != 1.0:
+                    lit = np.float32(WORLD.side_wall_reflectance * DN_PER_REFLECTANCE)
+                    self._bg = lit + np.float32(f) * (self._bg - lit)
         return self._bg
 
     # ------------------------------------------------------------ sampling

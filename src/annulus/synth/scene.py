@@ -59,7 +59,8 @@ class SideLook:
     that scale in the signed distance to the outline (not the area coverage), and
     `edge_gamma` != 1 maps the pixel's coverage c to c ** gamma (an edge profile that is not
     symmetric about the outline). `lens_sigma_px` replaces the film's lens blur (WORLD.md:
-    0.6-1.2 px) on side cameras."""
+    0.6-1.2 px) on side cameras. `wall_texture` scales the far wall's faint texture (WORLD.md
+    gives the wall's reflectance only; 0 is a uniform wall)."""
 
     base_radius_in: float = 0.0
     nose_radius_in: float = 0.0
@@ -69,6 +70,7 @@ class SideLook:
     edge_soft_px: float = 0.0
     edge_gamma: float = 1.0
     lens_sigma_px: float | None = None
+    wall_texture: float = 1.0
 
     @property
     def outline_changed(self) -> bool:
