@@ -101,10 +101,20 @@ def score(table: pd.DataFrame, plan, desc) -> dict:
     ez = ok.z_ft.to_numpy() - np.interp(ok.t_s, t, r[:, 2])
     speed = np.linalg.norm(v, axis=1)
     vt = float(np.interp(st.t_s, t, speed))
+    # the same from the silhouette's edges (z_edge_ft) instead of its centroid
+    ge = g.assign(z_ft=g.z_edge_ft)
+    ste = station(ge, cp.profile)
+    oke = ge[(ge.status == "ok") & np.isfinite(ge.z_ft)]
+    eze = oke.z_ft.to_numpy() - np.interp(oke.t_s, t, r[:, 2])
+    vte = float(np.interp(ste.t_s, t, speed))
     return {"speed_err_pct": 100 * (st.speed_fps / vt - 1),
             "sigma_pct": 100 * st.sigma_speed_fps / vt,
             "z_station_err_ft": st.z_ft - float(np.interp(st.t_s, t, r[:, 2])),
-            "z_max_err_ft": float(np.max(np.abs(ez))), "n_ok": len(ok)}
+            "z_max_err_ft": float(np.max(np.abs(ez))), "n_ok": len(ok),
+            "edge_speed_err_pct": 100 * (ste.speed_fps / vte - 1),
+            "edge_sigma_pct": 100 * ste.sigma_speed_fps / vte,
+            "edge_z_max_err_ft": float(np.max(np.abs(eze))),
+            "edge_z_mean_err_ft": float(np.mean(eze))}
 
 
 def main() -> None:
@@ -131,7 +141,10 @@ def main() -> None:
             print(f"case {i} {p}: speed {s['speed_err_pct']:+.4f} % (sigma "
                   f"{s['sigma_pct']:.4f}), z at station {s['z_station_err_ft']:+.4f} ft, "
                   f"z max {s['z_max_err_ft']:.4f} ft, {s['n_ok']} frames, "
-                  f"{time.time() - t0:.0f} s", flush=True)
+                  f"{time.time() - t0:.0f} s; edges: speed {s['edge_speed_err_pct']:+.4f} % "
+                  f"(sigma {s['edge_sigma_pct']:.4f}), z mean "
+                  f"{s['edge_z_mean_err_ft']:+.4f} max {s['edge_z_max_err_ft']:.4f} ft",
+                  flush=True)
         if look is not None:
             print(f"  look: {look}")
     for k, v in res.items():
@@ -139,6 +152,10 @@ def main() -> None:
             e = np.array([s["speed_err_pct"] for s in v])
             z = max(s["z_max_err_ft"] for s in v)
             print(f"{k}: speed RMS {np.sqrt(np.mean(e ** 2)):.4f} % over {len(e)} passes "
+                  f"(max {np.max(np.abs(e)):.4f} %), z max {z:.4f} ft")
+            e = np.array([s["edge_speed_err_pct"] for s in v])
+            z = max(s["edge_z_max_err_ft"] for s in v)
+            print(f"{k}, from the edges: speed RMS {np.sqrt(np.mean(e ** 2)):.4f} % "
                   f"(max {np.max(np.abs(e)):.4f} %), z max {z:.4f} ft")
 
 

@@ -38,6 +38,7 @@ import pandas as pd
 
 from annulus.geometry.camera import Camera
 from annulus.geometry.silhouette import clip_rect, moments, outline
+from annulus.track.weave import unweave
 from annulus.world.registry import WORLD, Model
 
 MIN_AREA_PX = 60            # dust specks are at most pi 4^2 ~ 50 px
@@ -48,7 +49,8 @@ SIL_RATIO = WORLD.side_silhouette_reflectance / WORLD.side_wall_reflectance
 SIDE_COLUMNS = ["frame", "t_s", "status", "cu_px", "cv_px", "sig_cu_px", "sig_cv_px",
                 "area_px", "wall_dn", "contrast_dn", "top_v_px", "bottom_v_px", "left_u_px",
                 "right_u_px", "x_ft", "y_ft", "z_ft", "range_ft", "sig_z_ft", "sig_lat_ft",
-                "depth_ft", "depth_area_ft", "cg_u_px", "cg_v_px"]
+                "depth_ft", "depth_area_ft", "cg_u_px", "cg_v_px", "edge_u_px", "edge_v_px",
+                "edge_band_px", "z_edge_ft"]
 
 
 # ---------------------------------------------------------------- image stage
@@ -136,6 +138,9 @@ class Silhouette:
     bottom_v_px: float = math.nan
     left_u_px: float = math.nan
     right_u_px: float = math.nan
+    edge_u_px: float = math.nan
+    edge_v_px: float = math.nan
+    edge_band_px: float = math.nan
 
     def columns(self) -> dict:
         return dict(self.__dict__)
@@ -161,6 +166,76 @@ def _candidates(pic: np.ndarray, lev: WallLevel, blocks: np.ndarray, bl: np.ndar
         i = 1 + int(np.argmax(st2[1:, cv2.CC_STAT_AREA]))
         out.append((int(st2[i, cv2.CC_STAT_AREA]), xa, ya, lab2 == i))
     return sorted(out, key=lambda c: -c[0])
+
+
+def _first_crossing(c: np.ndarray) -> np.ndarray:
+    """Per column of c (rising from about 0 to about 1 down the rows), the sub-pixel row of
+    its first 0.5 crossing (linear between the two samples about it); nan where none."""
+    above = c >= 0.5
+    k = np.argmax(above, axis=0)
+    cols = np.arange(c.shape[1])
+    good = above[k, cols] & (k > 0)
+    k1 = np.maximum(k - 1, 0)
+    a, b = c[k1, cols], c[k, cols]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = k1 + (0.5 - a) / (b - a)
+    return np.where(good & (b > a), x, np.nan)
+
+
+def _robust_line(x: np.ndarray, y: np.ndarray, at: float) -> float:
+    """A straight line through (x, y) (4-sigma rejection), evaluated at `at`."""
+    ok = np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if len(y) < 3:
+        return math.nan
+    keep = np.ones(len(y), bool)
+    for _ in range(3):
+        c = np.polyfit(x[keep] - at, y[keep], 1)
+        r = y - np.polyval(c, x - at)
+        s = 1.4826 * float(np.median(np.abs(r[keep]))) + 0.02
+        new = np.abs(r) < 4 * s
+        if (new == keep).all() or new.sum() < 3:
+            break
+        keep = new
+    return float(c[1])
+
+
+def silhouette_edges(roi: np.ndarray, w_roi: np.ndarray, body: np.ndarray,
+                     near: np.ndarray, cu_roi: float, cv_roi: float
+                     ) -> tuple[float, float, float]:
+    """The silhouette's edges as edges: (u, v, band) in ROI pixels.
+
+    Each edge is where the picture crosses halfway between the wall's level (the plane
+    fitted around the model) and the silhouette's own level (measured inside it, as a
+    fraction of the wall's): for a symmetric blur (lens, and the shutter's motion blur about
+    mid-exposure) that crossing is the outline's edge, whatever the blur's size or the
+    edge's profile. v: the midpoint of the trailing (top) and leading (bottom) edges, per
+    column within `band` of the column cu_roi, as a straight line in u taken at cu_roi;
+    u: the midpoint of the left and right edges over the widest rows, as a line in v taken
+    at the row cv_roi."""
+    nan3 = (math.nan,) * 3
+    k = 2 * BLUR_REACH_PX + 1
+    inner = cv2.erode(body, np.ones((k, k), np.uint8)).astype(bool)
+    if inner.sum() < 20:
+        return nan3
+    ratio = float(np.median(roi[inner] / w_roi[inner]))
+    if not 0.0 <= ratio < 0.6:
+        return nan3
+    c = np.where(near, (w_roi - roi) / (w_roi * (1.0 - ratio)), 0.0)
+    cols = np.flatnonzero(body.any(0))
+    band = 0.3 * (cols[-1] - cols[0] + 1)
+    j = np.flatnonzero(np.abs(np.arange(c.shape[1]) - cu_roi) <= band)
+    if len(j) < 3:
+        return nan3
+    top = _first_crossing(c[:, j])
+    bottom = c.shape[0] - 1 - _first_crossing(c[::-1, j])
+    v = _robust_line(j.astype(float), 0.5 * (top + bottom), cu_roi)
+    width = body.sum(1)
+    i = np.flatnonzero(width >= 0.85 * width.max())
+    left = _first_crossing(c[i].T)
+    right = c.shape[1] - 1 - _first_crossing(c[i, ::-1].T)
+    u = _robust_line(i.astype(float), 0.5 * (left + right), cv_roi)
+    return u, v, float(band)
 
 
 def measure_silhouette(img: np.ndarray, picture_columns: tuple[int, int]) -> Silhouette:
@@ -212,10 +287,12 @@ def measure_silhouette(img: np.ndarray, picture_columns: tuple[int, int]) -> Sil
         (xa == 0 and near[:, 0].any()) or (xb == wpic and near[:, -1].any())
     rows = np.flatnonzero(body.any(1))
     cols = np.flatnonzero(body.any(0))
+    eu, ev, band = (math.nan,) * 3 if cut else silhouette_edges(roi, w_roi, body, near,
+                                                                  cu - u0 - xa, cv - ya)
     return Silhouette("partial" if cut else "ok", cu, cv, su, sv, area,
                       float(np.mean(w_roi[near])), float(contrast.mean()),
                       float(ya + rows[0]), float(ya + rows[-1]), float(u0 + xa + cols[0]),
-                      float(u0 + xa + cols[-1]))
+                      float(u0 + xa + cols[-1]), eu + u0 + xa, ev + ya, band)
 
 
 # ---------------------------------------------------------------- geometry stage
@@ -264,6 +341,62 @@ def place_cg(cam: Camera, model: Model, cu: float, cv: float, p0: np.ndarray,
     return P, area, g
 
 
+def _spans(poly: np.ndarray, x: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least and greatest other coordinate of a convex polygon along the lines where
+    coordinate `axis` equals each x (inf, -inf where a line misses it)."""
+    p, q = poly, np.roll(poly, -1, axis=0)
+    a, b = p[:, axis], q[:, axis]
+    pa, pb = p[:, 1 - axis], q[:, 1 - axis]
+    d = np.where(b != a, b - a, 1.0)
+    t = (x[:, None] - a[None, :]) / d[None, :]
+    hit = (t >= 0) & (t <= 1) & (b != a)[None, :]
+    y = pa[None, :] + t * (pb - pa)[None, :]
+    return np.where(hit, y, np.inf).min(axis=1), np.where(hit, y, -np.inf).max(axis=1)
+
+
+def outline_edges(poly: np.ndarray, u_b: float, band: float, v_c: float
+                  ) -> tuple[float, float]:
+    """What `silhouette_edges` measures, on an outline polygon: (u, v), the midpoint of the
+    left and right edges over the widest rows taken at row v_c, and the midpoint of the top
+    and bottom edges over the columns within `band` of u_b, taken at u_b."""
+    if len(poly) < 3:
+        return math.nan, math.nan
+    xs = np.linspace(u_b - band, u_b + band, 25)
+    lo, hi = _spans(poly, xs, 0)
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    if ok.sum() < 3:
+        return math.nan, math.nan
+    v = float(np.polyval(np.polyfit(xs[ok] - u_b, 0.5 * (lo + hi)[ok], 1), 0.0))
+    ys = np.linspace(poly[:, 1].min(), poly[:, 1].max(), 200)[1:-1]
+    left, right = _spans(poly, ys, 1)
+    w = right - left
+    sel = np.isfinite(w) & (w >= 0.85 * np.nanmax(np.where(np.isfinite(w), w, np.nan)))
+    u = float(np.polyval(np.polyfit(ys[sel] - v_c, 0.5 * (left + right)[sel], 1), 0.0))
+    return u, v
+
+
+def place_cg_edges(cam: Camera, model: Model, edge_uv: tuple[float, float],
+                   at_uv: tuple[float, float], band: float, p0: np.ndarray, xb: np.ndarray,
+                   start: np.ndarray, iters: int = 6) -> np.ndarray | None:
+    """The c.g. in the vertical plane through p0 facing the camera whose outline's edges
+    (`outline_edges`, taken at column at_uv[0] and row at_uv[1]) are where the silhouette's
+    were measured (`edge_uv`); the outline serves only to carry the edges to the c.g. From
+    the c.g. `start` (the centroid's placement)."""
+    n = sight_normal(cam)
+    P = np.asarray(start, float)
+    g = cam.project(P)
+    for _ in range(iters):
+        pu, pv = outline_edges(outline(cam, model, P, xb), at_uv[0], band, at_uv[1])
+        if not (math.isfinite(pu) and math.isfinite(pv)):
+            return None
+        d = np.array([edge_uv[0] - pu, edge_uv[1] - pv])
+        g = g + d
+        P = _on_plane(cam, g, n, p0)
+        if float(np.hypot(*d)) < 1e-4:
+            break
+    return P
+
+
 def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns,
                   lateral=None, axis=None) -> pd.DataFrame:
     """c.g. position in B per frame (x_ft, y_ft, z_ft, range_ft, sig_z_ft, sig_lat_ft,
@@ -282,7 +415,7 @@ def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns
     rect = (u0 - 0.5, u1 - 0.5, -0.5, cam.height - 0.5)
     drop = np.array([WORLD.release_point_ft[0], WORLD.release_point_ft[1], 0.0])
     cols = ("x_ft", "y_ft", "z_ft", "range_ft", "sig_z_ft", "sig_lat_ft", "depth_ft",
-            "depth_area_ft", "cg_u_px", "cg_v_px")
+            "depth_area_ft", "cg_u_px", "cg_v_px", "z_edge_ft")
     out = {c: np.full(len(meas), np.nan) for c in cols}
     n = sight_normal(cam)
     for i, r in enumerate(meas.itertuples(index=False)):
@@ -305,7 +438,26 @@ def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns
         if r.status == "ok" and r.area_px > 0:
             out["depth_area_ft"][i] = depth * math.sqrt(area / r.area_px)
         out["cg_u_px"][i], out["cg_v_px"][i] = g
+        eu, ev, band = (getattr(r, c, math.nan) for c in ("edge_u_px", "edge_v_px",
+                                                           "edge_band_px"))
+        if r.status == "ok" and math.isfinite(eu) and math.isfinite(ev):
+            ub, ue, ve, vc = _edge_points(r, eu, ev, (cam.cx, cam.cy))
+            Pe = place_cg_edges(cam, model, (ue, ve), (ub, vc), band, p0, xb, P)
+            if Pe is not None:
+                out["z_edge_ft"][i] = Pe[2]
     return meas.assign(**out)
+
+
+def _edge_points(r, eu: float, ev: float, pp: tuple[float, float]):
+    """The measured edge midpoints and the column and row they were taken at, carried back
+    through the frame's gate weave as the centroid was: (u_b, u_e, v_e, v_c)."""
+    cu, cv = getattr(r, "cu_raw_px", r.cu_px), getattr(r, "cv_raw_px", r.cv_px)
+    shift = tuple(getattr(r, c, math.nan) for c in ("weave_dx_px", "weave_dy_px", "weave_deg"))
+    if not all(math.isfinite(x) for x in (cu, cv, *shift)):
+        return r.cu_px, eu, ev, r.cv_px
+    ub, ve = unweave(cu, ev, shift, pp)
+    ue, vc = unweave(eu, cv, shift, pp)
+    return ub, ue, ve, vc
 
 
 # ---------------------------------------------------------------- station stage
