@@ -21,7 +21,14 @@ from annulus.synth.drop import ClipRenderer, plan_drop, render_drop, side_view_i
 from annulus.synth.scene import SideLook, surface_points_body
 from annulus.track.measure import measure_side
 from annulus.track.run import track_clip
-from annulus.track.side import SIDE_COLUMNS, measure_silhouette, place_cg, side_geometry, station
+from annulus.track.side import (
+    SIDE_COLUMNS,
+    measure_silhouette,
+    place_cg,
+    place_cg_edges,
+    side_geometry,
+    station,
+)
 from annulus.track.side_weave import reference
 from annulus.world.registry import camera_profile, model
 
@@ -103,6 +110,28 @@ def test_reader_recovers_the_cg_of_a_drawn_silhouette(dz, dy, tilt_deg):
     assert P[1] == pytest.approx(cg[1], abs=0.004)
     assert s.area_px == pytest.approx(area, rel=0.03)
     assert 0 < s.sig_cv_px < 0.05
+    # the same from the silhouette's edges, the outline only carrying them to the c.g.
+    Pe = place_cg_edges(cam, M3, (s.edge_u_px, s.edge_v_px), (s.cu_px, s.cv_px),
+                        s.edge_band_px, np.zeros(3), xb, P)
+    assert Pe[2] == pytest.approx(cg[2], abs=0.004)
+    assert Pe[1] == pytest.approx(cg[1], abs=0.008)
+
+
+def test_silhouette_edges_do_not_move_with_the_blur():
+    """The edges are 50 % crossings between levels measured around and inside the model:
+    a wider lens blur (WORLD.md: 0.6-1.2 px) leaves them where they were."""
+    spec = camera_profile("side356")
+    cam = Camera.from_spec(spec)
+    cg = np.array([0.0, 0.3, 352.0])
+    th = math.radians(5.0)
+    xb = np.array([math.sin(th), 0.0, -math.cos(th)])
+    e = []
+    for blur in (0.6, 1.2):
+        img = _draw(cam, cg, xb, 60.0, 400.0, np.random.default_rng(7), blur=blur)
+        s = measure_silhouette(img, spec.intrinsics.picture_columns)
+        e.append((s.edge_u_px, s.edge_v_px))
+    assert np.all(np.isfinite(e))
+    assert np.abs(np.subtract(*e)).max() < 0.03
 
 
 def test_reader_statuses_on_empty_cut_and_splice_frames():
@@ -286,3 +315,7 @@ def test_side_speed_and_heights_on_footage_unlike_the_readers_outline(mid, profi
     rs, vs, _, _ = traj.states_at(np.array([st.t_s]))
     assert abs(st.speed_fps / np.linalg.norm(vs[0]) - 1) < 5e-4
     assert abs(st.z_ft - rs[0, 2]) < 0.03
+    # the heights placed from the silhouette's edges agree, and so does their speed
+    assert np.isfinite(ok.z_edge_ft).mean() > 0.9
+    assert np.nanmax(np.abs(ok.z_edge_ft - r[:, 2])) < 0.05
+    assert abs(st.edge_speed_fps / np.linalg.norm(vs[0]) - 1) < 5e-4

@@ -214,9 +214,10 @@ def silhouette_edges(roi: np.ndarray, w_roi: np.ndarray, body: np.ndarray,
     u: the midpoint of the left and right edges over the widest rows, as a line in v taken
     at the row cv_roi."""
     nan3 = (math.nan,) * 3
-    k = 2 * BLUR_REACH_PX + 1
-    inner = cv2.erode(body, np.ones((k, k), np.uint8)).astype(bool)
-    if inner.sum() < 20:
+    # the silhouette's level: the pixels deepest inside it (blur reaches about 6 px in)
+    dist = cv2.distanceTransform(body, cv2.DIST_L2, 3)
+    inner = dist >= min(float(BLUR_REACH_PX), 0.8 * float(dist.max()))
+    if inner.sum() < 5:
         return nan3
     ratio = float(np.median(roi[inner] / w_roi[inner]))
     if not 0.0 <= ratio < 0.6:
@@ -478,6 +479,7 @@ class Station:
     depth_area_ft: float     # the same from the silhouette's size (a check)
     n_frames: int
     n_rejected: int
+    edge_speed_fps: float = math.nan  # the same fit on the heights from the edges (a check)
 
 
 def _poly_fit(t, y, w, deg):
@@ -487,9 +489,12 @@ def _poly_fit(t, y, w, deg):
     return c, A
 
 
-def station(table: pd.DataFrame, profile: str = "", min_frames: int = 8) -> Station | None:
+def station(table: pd.DataFrame, profile: str = "", min_frames: int = 8,
+            edges: bool = True) -> Station | None:
     """Fit the pass's heights (ok frames) with a quadratic in time, 4-sigma rejection; the
-    sigmas are scaled by the residuals' scatter and their frame-to-frame correlation."""
+    sigmas are scaled by the residuals' scatter and their frame-to-frame correlation. With
+    `edges`, the heights placed from the silhouette's edges (z_edge_ft) are fitted alike for
+    `edge_speed_fps`, an independent check of the speed."""
     d = table[(table.status == "ok") & np.isfinite(table.z_ft) & np.isfinite(table.t_s)]
     if len(d) < min_frames:
         return None
@@ -519,6 +524,12 @@ def station(table: pd.DataFrame, profile: str = "", min_frames: int = 8) -> Stat
     vh = np.array([np.polyfit(tt[keep], lat[:, j], 1)[0] for j in range(2)])
     vz = float(c[1])
     speed = math.sqrt(vz * vz + float(vh @ vh))
+    edge = math.nan
+    if edges and "z_edge_ft" in d and int(np.isfinite(d.z_edge_ft).sum()) >= min_frames:
+        e = table[np.isfinite(table.z_edge_ft)]
+        se = station(e.assign(z_ft=e.z_edge_ft), profile, min_frames, edges=False)
+        edge = math.nan if se is None else se.speed_fps
     return Station(profile, tc, float(c[0]), float(math.sqrt(cov[0, 0])), vz, speed,
                    float(math.sqrt(cov[1, 1])), float(np.nanmedian(d.depth_ft)),
-                   float(np.nanmedian(d.depth_area_ft)), int(keep.sum()), int((~keep).sum()))
+                   float(np.nanmedian(d.depth_area_ft)), int(keep.sum()), int((~keep).sum()),
+                   edge)
