@@ -16,8 +16,10 @@ tracker's own per-frame reader (`annulus.track.measure.measure_side`, gate weave
 the reference being the first release-segment frame), placed with the true lateral position
 and axis (what fusion hands the side reader) at the true time stamps, and fitted by
 `annulus.track.side.station`. Prints per case and camera the station speed error (%), the
-height error at the station and the largest height error over the pass (ft), then the RMS of
-the speed errors over the perturbed cases and over the own ones.
+height error at the station and the largest height error over the pass (ft), the same from
+the silhouette's edges (z_edge_ft), and the fusion's fall model (`annulus.fuse.trajectory`)
+fitted through the two stations alone: its speed at the stations and x(t) from 0.5 s to the
+net against the truth. Then the RMS over the perturbed cases and over the own one.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from annulus.fuse.trajectory import distance, fit_trajectory, speed
 from annulus.geometry.camera import Camera
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
@@ -38,6 +41,7 @@ from annulus.synth.scene import SideLook
 from annulus.track.measure import measure_side
 from annulus.track.side import side_geometry, station
 from annulus.track.side_weave import reference
+from annulus.world.registry import WORLD
 from annulus.world.registry import model as get_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,7 +118,21 @@ def score(table: pd.DataFrame, plan, desc) -> dict:
             "edge_speed_err_pct": 100 * (ste.speed_fps / vte - 1),
             "edge_sigma_pct": 100 * ste.sigma_speed_fps / vte,
             "edge_z_max_err_ft": float(np.max(np.abs(eze))),
-            "edge_z_mean_err_ft": float(np.mean(eze))}
+            "edge_z_mean_err_ft": float(np.mean(eze)), "station": st, "edge_station": ste}
+
+
+def fall_fit(stations: list, traj) -> tuple[list[float], float]:
+    """The fusion's fall model (`annulus.fuse.trajectory`) through the stations alone: its
+    speed error at each station (%) and the largest error of x(t) from 0.5 s to the net."""
+    fit = fit_trajectory(stations, [], WORLD.release_point_ft[2])
+    out = []
+    for st in stations:
+        _, v, _, _ = traj.states_at(np.array([st.t_s]))
+        out.append(100 * (float(speed(st.t_s, fit.vt_fps, fit.t0_s)) / np.linalg.norm(v[0]) - 1))
+    t = np.arange(0.5, traj.t_net_s, 0.01)
+    z = traj.states_at(t)[0][:, 2]
+    x = distance(t, fit.vt_fps, fit.t0_s)
+    return out, float(np.max(np.abs(x - (WORLD.release_point_ft[2] - z))))
 
 
 def main() -> None:
@@ -130,14 +148,17 @@ def main() -> None:
     base = replace(base, effect="none", effect_params=(), model=get_model(a.model))
     rng = np.random.default_rng(a.seed)
     res = {"own": [], "perturbed": []}
+    fits = {"own": [], "perturbed": []}
     for i in range(a.cases):
         look = None if i == 0 else draw_look(rng, base.model)
         desc = replace(base, seed=a.seed + i, side_look=look)
+        sts = []
         for p in a.cameras.split(","):
             t0 = time.time()
             table, plan = run_pass(desc, p, a.span)
             s = score(table, plan, desc)
             res["own" if look is None else "perturbed"].append(s)
+            sts.append(s)
             print(f"case {i} {p}: speed {s['speed_err_pct']:+.4f} % (sigma "
                   f"{s['sigma_pct']:.4f}), z at station {s['z_station_err_ft']:+.4f} ft, "
                   f"z max {s['z_max_err_ft']:.4f} ft, {s['n_ok']} frames, "
@@ -147,6 +168,13 @@ def main() -> None:
                   flush=True)
         if look is not None:
             print(f"  look: {look}")
+        if len(sts) > 1:
+            f = fall_fit([x["station"] for x in sts], plan.body.traj)
+            fe = fall_fit([x["edge_station"] for x in sts], plan.body.traj)
+            fits["own" if look is None else "perturbed"].append((f, fe))
+            print(f"  fall fit through the stations: speed at them {np.round(f[0], 4)} %, "
+                  f"x(t) max {f[1]:.3f} ft; from the edges {np.round(fe[0], 4)} %, "
+                  f"{fe[1]:.3f} ft", flush=True)
     for k, v in res.items():
         if v:
             e = np.array([s["speed_err_pct"] for s in v])
@@ -157,6 +185,13 @@ def main() -> None:
             z = max(s["edge_z_max_err_ft"] for s in v)
             print(f"{k}, from the edges: speed RMS {np.sqrt(np.mean(e ** 2)):.4f} % "
                   f"(max {np.max(np.abs(e)):.4f} %), z max {z:.4f} ft")
+        if fits[k]:
+            for j, name in ((0, "centroid"), (1, "edges")):
+                e = np.concatenate([f[j][0] for f in fits[k]])
+                x = max(f[j][1] for f in fits[k])
+                print(f"{k}, fall fit through the stations ({name}): speed RMS "
+                      f"{np.sqrt(np.mean(e ** 2)):.4f} % over {len(e)} stations, x(t) max "
+                      f"{x:.3f} ft")
 
 
 if __name__ == "__main__":
