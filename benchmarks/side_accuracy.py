@@ -39,7 +39,7 @@ from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
 from annulus.synth.scene import SideLook
 from annulus.track.measure import measure_side
-from annulus.track.side import side_geometry, station
+from annulus.track.side import side_geometry, sight_normal, station
 from annulus.track.side_weave import reference
 from annulus.world.registry import WORLD
 from annulus.world.registry import model as get_model
@@ -85,19 +85,21 @@ def run_pass(desc, profile: str, span: float | None = None):
     return pd.DataFrame(rows), plan
 
 
-def score(table: pd.DataFrame, plan, desc) -> dict:
+def score(table: pd.DataFrame, plan, desc, lateral_error_ft: float = 0.0) -> dict:
     cp = plan.cameras[0]
     sim = plan.body.traj
     t = np.arange(0.0, sim.t_net_s, 0.002)
     r, v, _, _ = sim.states_at(t)
+    cam = Camera.from_spec(cp.stated)
+    off = lateral_error_ft * sight_normal(cam)[:2]
 
     def lateral(tt):
-        return float(np.interp(tt, t, r[:, 0])), float(np.interp(tt, t, r[:, 1]))
+        return (float(np.interp(tt, t, r[:, 0])) + off[0],
+                float(np.interp(tt, t, r[:, 1])) + off[1])
 
     def axis(tt):
         return sim.states_at(np.array([tt]))[2][0][:, 0]
 
-    cam = Camera.from_spec(cp.stated)
     g = side_geometry(table, cam, desc.model, cp.stated.intrinsics.picture_columns,
                       lateral, axis)
     st = station(g, cp.profile)
@@ -143,6 +145,9 @@ def main() -> None:
     ap.add_argument("--model", default="model3")
     ap.add_argument("--span", type=float, default=1.0,
                     help="fraction of the pass rendered, about its middle")
+    ap.add_argument("--lateral-error-ft", type=float, default=0.0,
+                    help="move the plane the c.g. is placed in by this much along the line "
+                         "of sight (a lateral position from the top cameras that far off)")
     a = ap.parse_args()
     base = load_description(ROOT / "pipelines" / "drop16.toml")
     base = replace(base, effect="none", effect_params=(), model=get_model(a.model))
@@ -156,7 +161,7 @@ def main() -> None:
         for p in a.cameras.split(","):
             t0 = time.time()
             table, plan = run_pass(desc, p, a.span)
-            s = score(table, plan, desc)
+            s = score(table, plan, desc, a.lateral_error_ft)
             res["own" if look is None else "perturbed"].append(s)
             sts.append(s)
             print(f"case {i} {p}: speed {s['speed_err_pct']:+.4f} % (sigma "

@@ -9,7 +9,11 @@ the model (dust specks are smaller, a scratch is not dark enough). Around it the
 fitted again, as a plane on a ring of pixels, and each pixel's coverage is
 (wall - level) / (wall - silhouette). The coverage's sum and first moments give the area and
 centroid; the centroid is exact under lens and motion blur (both keep the mean), and is the
-silhouette's centroid at mid-exposure for uniform motion.
+silhouette's centroid at mid-exposure for uniform motion. The edges are also measured as
+edges (`silhouette_edges`): where the picture crosses halfway between the wall's level and
+the silhouette's own (measured inside it), which for a symmetric blur is the outline's edge
+whatever the blur's width or the edge's profile; the midpoint of the top and bottom edges
+over the middle columns and of the left and right edges over the widest rows.
 
 Geometry stage (`side_geometry`, the clip): the centroid of the model's silhouette is not the
 image of its c.g., and under perspective the difference depends on where the body is in the
@@ -17,10 +21,15 @@ picture and how it is tilted. So the c.g. is placed in a vertical plane facing t
 (through the drop line by default, or through a lateral position given by the top cameras),
 and moved in that plane until the centroid of its projected outline (clipped to the picture
 where the frame cuts it) equals the measured one (`annulus.geometry.silhouette`). The area
-the model predicts at that depth against the measured area gives an independent depth.
+the model predicts at that depth against the measured area gives an independent depth. The
+edges give a second placement (`place_cg_edges`, z_edge_ft): the outline only carries the
+measured edge midpoints to the c.g. Footage unlike the reader's outline (+-0.02 in on every
+dimension, other edge profiles, lens blur 0.6-1.2 px) moves neither by more than 0.02 % in
+speed (benchmarks/side_accuracy.py).
 
 Station stage (`station`): a quadratic fit of the c.g.'s height over the pass gives the
 vertical speed at the pass's middle; the lateral drift across the line of sight adds its part.
+The same fit on the edges' heights gives `edge_speed_fps`, a check.
 
 Status: ok; partial (the silhouette touches the picture's edge); no_model (nothing found);
 damaged (unreadable, or a black or white splice frame). Pixels: (u, v) = (column, row),
