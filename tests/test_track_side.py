@@ -223,6 +223,9 @@ def test_side_clip_heights_and_station_speed_against_truth(side_render):
     st2 = station(g, "side356")
     assert abs(st2.speed_fps / v - 1) < 5e-4
     assert st2.sigma_speed_fps / v < 5e-4
+    # and from the silhouette's edges (the clip's own clock and gate weave)
+    assert np.max(np.abs(gok.z_edge_ft - np.interp(gok.t_s, t, traj.z_ft))) < 0.03
+    assert abs(st2.edge_speed_fps / v - 1) < 5e-4
     # the silhouette's size says how far it is, to about 1 %
     assert st2.depth_area_ft == pytest.approx(st2.depth_ft, rel=0.015)
 

@@ -380,7 +380,12 @@ def outline_edges(poly: np.ndarray, u_b: float, band: float, v_c: float
     ys = np.linspace(poly[:, 1].min(), poly[:, 1].max(), 200)[1:-1]
     left, right = _spans(poly, ys, 1)
     w = right - left
-    sel = np.isfinite(w) & (w >= 0.85 * np.nanmax(np.where(np.isfinite(w), w, np.nan)))
+    fin = np.isfinite(w)
+    if fin.sum() < 3:
+        return math.nan, math.nan
+    sel = fin & (w >= 0.85 * w[fin].max())
+    if sel.sum() < 3:
+        return math.nan, math.nan
     u = float(np.polyval(np.polyfit(ys[sel] - v_c, 0.5 * (left + right)[sel], 1), 0.0))
     return u, v
 
