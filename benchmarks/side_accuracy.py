@@ -35,6 +35,7 @@ import pandas as pd
 
 from annulus.fuse.trajectory import distance, fit_trajectory, speed
 from annulus.geometry.camera import Camera
+from annulus.physics.rigid import axis_angle_matrix
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
 from annulus.synth.scene import SideLook
@@ -85,7 +86,8 @@ def run_pass(desc, profile: str, span: float | None = None):
     return pd.DataFrame(rows), plan
 
 
-def score(table: pd.DataFrame, plan, desc, lateral_error_ft: float = 0.0) -> dict:
+def score(table: pd.DataFrame, plan, desc, lateral_error_ft: float = 0.0,
+          axis_error_deg: float = 0.0) -> dict:
     cp = plan.cameras[0]
     sim = plan.body.traj
     t = np.arange(0.0, sim.t_net_s, 0.002)
@@ -97,8 +99,12 @@ def score(table: pd.DataFrame, plan, desc, lateral_error_ft: float = 0.0) -> dic
         return (float(np.interp(tt, t, r[:, 0])) + off[0],
                 float(np.interp(tt, t, r[:, 1])) + off[1])
 
+    # an axis error: turned toward the camera about the horizontal across the line of sight
+    n = sight_normal(cam)
+    turn = axis_angle_matrix(np.array([-n[1], n[0], 0.0]), math.radians(axis_error_deg))
+
     def axis(tt):
-        return sim.states_at(np.array([tt]))[2][0][:, 0]
+        return turn @ sim.states_at(np.array([tt]))[2][0][:, 0]
 
     g = side_geometry(table, cam, desc.model, cp.stated.intrinsics.picture_columns,
                       lateral, axis)
@@ -148,6 +154,8 @@ def main() -> None:
     ap.add_argument("--lateral-error-ft", type=float, default=0.0,
                     help="move the plane the c.g. is placed in by this much along the line "
                          "of sight (a lateral position from the top cameras that far off)")
+    ap.add_argument("--axis-error-deg", type=float, default=0.0,
+                    help="turn the axis the c.g. is placed with toward the camera by this much")
     a = ap.parse_args()
     base = load_description(ROOT / "pipelines" / "drop16.toml")
     base = replace(base, effect="none", effect_params=(), model=get_model(a.model))
@@ -161,7 +169,7 @@ def main() -> None:
         for p in a.cameras.split(","):
             t0 = time.time()
             table, plan = run_pass(desc, p, a.span)
-            s = score(table, plan, desc, a.lateral_error_ft)
+            s = score(table, plan, desc, a.lateral_error_ft, a.axis_error_deg)
             res["own" if look is None else "perturbed"].append(s)
             sts.append(s)
             print(f"case {i} {p}: speed {s['speed_err_pct']:+.4f} % (sigma "
