@@ -230,7 +230,9 @@ class ClipRenderer:
         i = plan.true.intrinsics
         self.film = FilmProcess(plan.film, i.width_px, i.height_px, i.principal_point_px,
                                 i.picture_columns, plan.true.marks.timing_lamp_box_px,
-                                desc.film.bit_depth)
+                                desc.film.bit_depth,
+                                plan.kind == "side" and desc.side_look is not None
+                                and desc.side_look.vignette_after_weave)
         self.cam = Camera.from_spec(plan.true)
         self.wind = np.asarray(body.traj.params.wind_fps, float)
 

@@ -176,8 +176,9 @@ class FilmProcess:
 
     def __init__(self, plan: FilmPlan, width: int, height: int, principal_point: tuple,
                  picture_columns: tuple[int, int], timing_box: tuple[int, int, int, int],
-                 bit_depth: int = 8):
+                 bit_depth: int = 8, vignette_after_weave: bool = False):
         self.plan = plan
+        self.vignette_after_weave = vignette_after_weave  # vignetting fixed to the scan
         self.w, self.h = width, height
         self.pp = (float(principal_point[0]), float(principal_point[1]))
         self.u0, self.u1 = picture_columns
@@ -213,7 +214,7 @@ class FilmProcess:
         img = optical
         if p.lens_sigma_px > 0:
             img = cv2.GaussianBlur(img, (0, 0), p.lens_sigma_px, borderType=cv2.BORDER_REFLECT)
-        if self._vmap is not None:
+        if self._vmap is not None and not self.vignette_after_weave:
             img = img * self._vmap
         dx, dy, deg = p.weave(k)
         if dx or dy or deg:
@@ -222,6 +223,8 @@ class FilmProcess:
             M[1, 2] += dy
             img = cv2.warpAffine(img, M, (self.w, self.h), flags=cv2.INTER_LINEAR,
                                  borderMode=cv2.BORDER_REFLECT)
+        if self._vmap is not None and self.vignette_after_weave:
+            img = img * self._vmap
         if img is optical:
             img = img.copy()
         if gain != 1.0:

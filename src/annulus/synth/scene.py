@@ -60,7 +60,8 @@ class SideLook:
     `edge_gamma` != 1 maps the pixel's coverage c to c ** gamma (an edge profile that is not
     symmetric about the outline). `lens_sigma_px` replaces the film's lens blur (WORLD.md:
     0.6-1.2 px) on side cameras. `wall_texture` scales the far wall's faint texture (WORLD.md
-    gives the wall's reflectance only; 0 is a uniform wall)."""
+    gives the wall's reflectance only; 0 is a uniform wall). `vignette_after_weave` fixes the
+    vignetting to the scan instead of the picture (the gate weave does not move it)."""
 
     base_radius_in: float = 0.0
     nose_radius_in: float = 0.0
@@ -71,6 +72,7 @@ class SideLook:
     edge_gamma: float = 1.0
     lens_sigma_px: float | None = None
     wall_texture: float = 1.0
+    vignette_after_weave: bool = False
 
     @property
     def outline_changed(self) -> bool:
