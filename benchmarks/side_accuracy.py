@@ -9,7 +9,9 @@ cameras' poses, clocks and defects change with it) and, except case 0 (the proje
 footage), a `SideLook` drawn from what WORLD.md leaves open: the outline's base radius, nose
 radius, nose-to-base length and rounded edge each within +-0.02 in and the cone's half angle
 within +-0.02 in over its slant, a different edge profile (a logistic ramp in the distance to
-the outline, or a gamma on the coverage) and a lens blur of 0.6-1.2 px; motion blur always.
+the outline, or a gamma on the coverage), a lens blur of 0.6-1.2 px, the wall's texture at
+0.5-1 of the renderer's and (half the cases) the vignetting fixed to the scan; motion blur
+always.
 
 Only the side camera's pass is rendered (frames in memory, nothing written), read with the
 tracker's own per-frame reader (`annulus.track.measure.measure_side`, gate weave included,
@@ -58,7 +60,9 @@ def draw_look(rng: np.random.Generator, mdl) -> SideLook:
                     edge_radius_in=u() if mdl.edge_radius_in > 0 else abs(u()),
                     half_angle_deg=math.degrees(u() / slant), edge_soft_px=soft,
                     edge_gamma=float(np.exp(rng.uniform(-0.35, 0.35))),
-                    lens_sigma_px=float(rng.uniform(0.6, 1.2)))
+                    lens_sigma_px=float(rng.uniform(0.6, 1.2)),
+                    wall_texture=float(rng.uniform(0.5, 1.0)),
+                    vignette_after_weave=bool(rng.uniform() < 0.5))
 
 
 def run_pass(desc, profile: str, span: float | None = None):

@@ -299,13 +299,15 @@ SLANT_DEG = math.degrees(TOL / ((7.0 - 1.75) / math.sin(math.radians(60.0))))
     ("model3", "side154", 32, SideLook(-TOL, TOL, -SLANT_DEG, -TOL, TOL, edge_gamma=1.4,
                                        lens_sigma_px=0.6, wall_texture=0.3)),
     ("model1", "side356", 33, SideLook(-TOL, -TOL, 0.0, TOL, TOL, edge_soft_px=0.3,
-                                       edge_gamma=0.7, lens_sigma_px=1.0)),
+                                       edge_gamma=0.7, lens_sigma_px=1.0,
+                                       vignette_after_weave=True)),
 ])
 def test_side_speed_and_heights_on_footage_unlike_the_readers_outline(mid, profile, seed, look):
     """The outline off by the tolerance everywhere at once (a sharp edge rounded by it), an
     edge drawn as another profile (a logistic ramp, a gamma on the coverage), lens blur at
-    both ends of WORLD.md's range, motion blur: the station speed stays within 0.05 % of the
-    truth (the fall channel's budget is 0.1 %) and the heights within 0.05 ft."""
+    both ends of WORLD.md's range, motion blur, a fainter wall, vignetting that the gate
+    weave does not move: the station speed stays within 0.05 % of the truth (the fall
+    channel's budget is 0.1 %) and the heights within 0.05 ft."""
     d = load_description(ROOT / "pipelines" / "drop16.toml")
     d = replace(d, model=model(mid), effect="none", effect_params=(), seed=seed,
                 side_look=look)

@@ -7,7 +7,11 @@ weak for phase correlation of small patches, so each frame is registered to the 
 frame (before release, no model in view) as a whole: Gauss-Newton on 4x block-averaged,
 lightly smoothed copies for a shift (dx, dy) and a turn about the principal point, leaving
 out the model's region, bright spots (the release lamp), a scratch's columns and outlying
-pixels (dust). The registration's error is about 0.05-0.1 px on the renderer's walls.
+pixels (dust). A smooth brightness change (a quadratic in the picture, `SHADING`) is fitted
+with it, so that only the wall's texture carries the shift: vignetting that stays with the
+scan rather than the picture, or a scanner's uneven light, does not pull it (without the
+term such footage's weave is off by 0.2-0.5 px on the renderer's walls and its station speed
+by up to 0.07 %). The registration's error is about 0.05-0.1 px on the renderer's walls.
 
 Convention as `annulus.track.weave`: (dx, dy, turn_deg) such that a reference point x appears
 at M x in the frame, M = cv2.getRotationMatrix2D(principal point, turn_deg, 1) + (dx, dy);
@@ -26,6 +30,7 @@ from annulus.track.side import normal_lstsq
 
 DOWN = 4
 SMOOTH_PX = 1.0
+SHADING = True  # fit a quadratic brightness change with the shift
 
 
 @dataclass(frozen=True)
@@ -68,7 +73,7 @@ def reference(img: np.ndarray, picture_columns: tuple[int, int],
 
 def register(img: np.ndarray, ref: WallReference,
              exclude: tuple[float, float, float, float] | None = None,
-             iters: int = 5) -> tuple[float, float, float] | None:
+             iters: int = 5, shading: bool = SHADING) -> tuple[float, float, float] | None:
     """(dx px, dy px, turn deg) of the frame's picture against the reference.
 
     `exclude` (u0, u1, v0, v1), full-resolution pixels, is left out (the model)."""
@@ -87,6 +92,11 @@ def register(img: np.ndarray, ref: WallReference,
     vv, uu = np.mgrid[0:h, 0:w].astype(float)
     cx, cy = ref.centre
     jth = ref.gx * (vv - cy) - ref.gy * (uu - cx)
+    if shading:
+        xs, ys = (uu - cx) / w, (vv - cy) / w
+        shade = [np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys]
+    else:
+        shade = [np.ones_like(uu)]
     p = np.zeros(3)  # dx, dy (downsampled px), turn (rad)
     for it in range(iters):
         M = cv2.getRotationMatrix2D((cx, cy), math.degrees(p[2]), 1.0)
@@ -105,7 +115,7 @@ def register(img: np.ndarray, ref: WallReference,
         m = float(np.median(rs))
         s = 1.4826 * float(np.median(np.abs(rs - m))) + 1e-9
         use = ok & (np.abs(r - m) < 4 * s)
-        A = np.column_stack([ref.gx[use], ref.gy[use], jth[use], np.ones(use.sum())])
+        A = np.column_stack([ref.gx[use], ref.gy[use], jth[use]] + [q[use] for q in shade])
         if len(A) < 100:
             return None
         sol = normal_lstsq(A, -r[use])
