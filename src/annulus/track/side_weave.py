@@ -9,9 +9,11 @@ lightly smoothed copies for a shift (dx, dy) and a turn about the principal poin
 out the model's region, bright spots (the release lamp), a scratch's columns and outlying
 pixels (dust). A smooth brightness change (a quadratic in the picture, `SHADING`) is fitted
 with it, so that only the wall's texture carries the shift: vignetting that stays with the
-scan rather than the picture, or a scanner's uneven light, does not pull it (without the
-term such footage's weave is off by 0.2-0.5 px on the renderer's walls and its station speed
-by up to 0.07 %). The registration's error is about 0.05-0.1 px on the renderer's walls.
+scan rather than the picture, or a scanner's uneven light, does not pull it (on such
+footage the term takes the weave's error from 0.1-0.5 px to 0.05-0.2 px, and the station
+speed's from up to 0.07 % to 0.04 %, the more the fainter the wall's texture; a wall with
+none leaves nothing to register). The registration's error is about 0.05-0.1 px on the
+renderer's walls.
 
 Convention as `annulus.track.weave`: (dx, dy, turn_deg) such that a reference point x appears
 at M x in the frame, M = cv2.getRotationMatrix2D(principal point, turn_deg, 1) + (dx, dy);
