@@ -2,16 +2,16 @@
 channel): station speed and c.g. height against the renderer's truth.
 
     python benchmarks/side_accuracy.py [--cases 6] [--seed 100] [--cameras side356,side154]
-        [--model model3] [--span 1.0]
+        [--model model3] [--span 1.0] [--lateral-error-ft 0] [--axis-error-deg 0]
 
 Each case is drop 16's description (effect none, random film defects) with its own seed (the
 cameras' poses, clocks and defects change with it) and, except case 0 (the project's own
 footage), a `SideLook` drawn from what WORLD.md leaves open: the outline's base radius, nose
 radius, nose-to-base length and rounded edge each within +-0.02 in and the cone's half angle
-within +-0.02 in over its slant, a different edge profile (a logistic ramp in the distance to
-the outline, or a gamma on the coverage), a lens blur of 0.6-1.2 px, the wall's texture at
-0.5-1 of the renderer's and (half the cases) the vignetting fixed to the scan; motion blur
-always.
+within +-0.02 in over its slant, a different edge profile (a gamma on the coverage, and in
+the odd cases a logistic ramp in the distance to the outline), a lens blur of 0.6-1.2 px,
+the wall's texture at 0.5-1 of the renderer's and (half the cases) the vignetting fixed to
+the scan; motion blur always.
 
 Only the side camera's pass is rendered (frames in memory, nothing written), read with the
 tracker's own per-frame reader (`annulus.track.measure.measure_side`, gate weave included,
@@ -51,11 +51,12 @@ ROOT = Path(__file__).resolve().parents[1]
 TOL_IN = 0.02
 
 
-def draw_look(rng: np.random.Generator, mdl) -> SideLook:
-    """A SideLook within a careful machinist's tolerance and WORLD.md's blur range."""
+def draw_look(rng: np.random.Generator, mdl, soft_edge: bool) -> SideLook:
+    """A SideLook within a careful machinist's tolerance and WORLD.md's blur range; with
+    `soft_edge` the edge is a logistic ramp of scale 0.15-0.6 px."""
     slant = (mdl.d_in / 2 - 1.75) / math.sin(math.radians(mdl.half_angle_deg))
     u = lambda: float(rng.uniform(-TOL_IN, TOL_IN))
-    soft = float(rng.uniform(0.15, 0.6)) if rng.uniform() < 0.5 else 0.0
+    soft = float(rng.uniform(0.15, 0.6)) if soft_edge else 0.0
     return SideLook(base_radius_in=u(), nose_radius_in=u(), nose_to_base_in=u(),
                     edge_radius_in=u() if mdl.edge_radius_in > 0 else abs(u()),
                     half_angle_deg=math.degrees(u() / slant), edge_soft_px=soft,
@@ -167,7 +168,7 @@ def main() -> None:
     res = {"own": [], "perturbed": []}
     fits = {"own": [], "perturbed": []}
     for i in range(a.cases):
-        look = None if i == 0 else draw_look(rng, base.model)
+        look = None if i == 0 else draw_look(rng, base.model, i % 2 == 1)
         desc = replace(base, seed=a.seed + i, side_look=look)
         sts = []
         for p in a.cameras.split(","):

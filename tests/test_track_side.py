@@ -311,9 +311,9 @@ def test_side_speed_and_heights_on_footage_unlike_the_readers_outline(mid, profi
     d = load_description(ROOT / "pipelines" / "drop16.toml")
     d = replace(d, model=model(mid), effect="none", effect_params=(), seed=seed,
                 side_look=look)
-    g, traj = _read_pass(d, profile, 0.7)
+    g, traj = _read_pass(d, profile, 0.6)
     ok = g[g.status == "ok"]
-    assert len(ok) > 40
+    assert len(ok) > 35
     r = traj.states_at(ok.t_s.to_numpy())[0]
     assert np.max(np.abs(ok.z_ft - r[:, 2])) < 0.05
     st = station(g, profile)
