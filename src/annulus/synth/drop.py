@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -135,7 +135,7 @@ def make_body(desc: DropDescription) -> Body:
     off, az = 0.0, 0.0
     if desc.effect == "light_offset":
         off, az = desc.params["offset_in"], desc.params["az_deg"]
-    return Body(traj, desc.model, off, az)
+    return Body(traj, desc.model, off, az, desc.side_look)
 
 
 def _frames_between(t_start: float, fps: float, a: float, b: float) -> np.ndarray:
@@ -197,6 +197,9 @@ def plan_camera(desc: DropDescription, body: Body, profile: str,
     release_frame = int(math.floor(-t_start * fps))  # the frame exposed across t = 0 (or last before)
     film = plan_film(desc.film.defects, desc.seed, profile, data, np.concatenate([rel, data]),
                      release_frame, spec.intrinsics.picture_columns)
+    look = desc.side_look
+    if spec.kind == "side" and look is not None and look.lens_sigma_px is not None:
+        film = replace(film, lens_sigma_px=float(look.lens_sigma_px))
     return CameraPlan(profile, stated, true, fps, t_start, sigma, rel, data,
                       np.concatenate([rel, frames_data]), film)
 
@@ -226,7 +229,9 @@ class ClipRenderer:
         i = plan.true.intrinsics
         self.film = FilmProcess(plan.film, i.width_px, i.height_px, i.principal_point_px,
                                 i.picture_columns, plan.true.marks.timing_lamp_box_px,
-                                desc.film.bit_depth)
+                                desc.film.bit_depth,
+                                plan.kind == "side" and desc.side_look is not None
+                                and desc.side_look.vignette_after_weave)
         self.cam = Camera.from_spec(plan.true)
         self.wind = np.asarray(body.traj.params.wind_fps, float)
 
