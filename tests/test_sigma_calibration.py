@@ -5,20 +5,22 @@ defect drawn across its range by the seed: each camera's track as annulus-drop w
 (its sigmas calibrated against the other cameras, `annulus.fuse.calibrate`) and the fused
 track. For alpha_t, phase (alpha_t >= 3 deg) and position (the circle centre's image, the
 c.g. in B) the RMS of error / sigma lies within 0.7-1.4 and 55-80 % of the samples fall
-within 1 sigma. Only the footage goes to the analysis; the truth folder is read here."""
+within 1 sigma, over the four drops (`_check` says why pooled), and each drop alone is
+within 0.5-2. Only the footage goes to the analysis; the truth folder is read here."""
 
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
 from annulus.footage.sidecar import read_sidecar
-from annulus.fuse.accuracy import fused_honesty
+from annulus.fuse.accuracy import truth_on
 from annulus.fuse.fuse import fuse_tracks
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.accuracy import sigma_honesty
+from annulus.track.accuracy import cg_truth
 from annulus.track.run import track_clip
 from annulus.world.registry import model
 
@@ -39,39 +41,80 @@ def _render(out, mid, p, seed, window):
     return d
 
 
-@pytest.fixture(scope="module", params=DROPS, ids=[f"{m}-{p}" for m, p, _, _ in DROPS])
-def drop(request, tmp_path_factory):
-    mid, p, seed, window = request.param
-    out = tmp_path_factory.mktemp(mid)
-    d = _render(out, mid, p, seed, window)
-    tracks = {}
-    for cam in TOP:
-        clip = out / "clips" / cam
-        tracks[cam] = track_clip(clip, read_sidecar(clip), d.model, workers=2,
-                                 progress=False)[0]
-    fd = fuse_tracks(tracks, d.model, 466.0, 0.00227)
-    return out, window, fd
+@pytest.fixture(scope="module")
+def drops(tmp_path_factory):
+    """Per drop: (output folder, window, FusedDrop)."""
+    out = []
+    for mid, p, seed, window in DROPS:
+        folder = tmp_path_factory.mktemp(mid)
+        d = _render(folder, mid, p, seed, window)
+        tracks = {}
+        for cam in TOP:
+            clip = folder / "clips" / cam
+            tracks[cam] = track_clip(clip, read_sidecar(clip), d.model, workers=2,
+                                     progress=False)[0]
+        out.append((folder, window, fuse_tracks(tracks, d.model, 466.0, 0.00227)))
+    return out
 
 
-def _honest(stats, names):
+def _wrap(d):
+    return (np.asarray(d, float) + 180.0) % 360.0 - 180.0
+
+
+def _z(err, sig) -> np.ndarray:
+    z = np.asarray(err, float) / np.asarray(sig, float)
+    return z[np.isfinite(z)]
+
+
+def _camera_z(folder, window, fd, cam) -> dict[str, np.ndarray]:
+    m = fd.cameras[cam].table.merge(pd.read_csv(folder / "truth" / f"{cam}.csv"), on="frame",
+                                    suffixes=("", "_true"))
+    d = m[(m.status == "ok") & (m.t_s_true >= window[0])]
+    big = d.alpha_t_deg_true >= 3.0
+    cg = cg_truth(pd.read_csv(folder / "truth" / "trajectory.csv"), d.t_s_true.to_numpy())
+    return {"alpha": _z(d.alpha_t_deg - d.alpha_t_deg_true, d.sigma_alpha_deg),
+            "phase": _z(_wrap((d.phase_deg - d.phase_deg_true)[big].to_numpy()),
+                        d.sigma_phase_deg[big]),
+            "base_px": _z(np.concatenate([d.base_u_px - d.base_x_px, d.base_v_px - d.base_y_px]),
+                          np.tile(d.sigma_base_px.to_numpy(), 2)),
+            "cg": _z(np.concatenate([d.cg_x_ft - cg[:, 0], d.cg_y_ft - cg[:, 1]]),
+                     np.tile(d.sigma_cg_lateral_ft.to_numpy(), 2))}
+
+
+def _fused_z(folder, window, fd) -> dict[str, np.ndarray]:
+    f = fd.table
+    tr = truth_on(pd.read_csv(folder / "truth" / "trajectory.csv"), f.t_s.to_numpy())
+    late = (f.t_s >= window[0]).to_numpy() & np.isfinite(f.alpha_t_deg.to_numpy())
+    big = late & (tr.alpha_t_deg.to_numpy() >= 3.0)
+    return {"alpha": _z((f.alpha_t_deg - tr.alpha_t_deg)[late], f.sigma_alpha_deg[late]),
+            "phase": _z(_wrap(f.phase_deg.to_numpy() - tr.phase_deg.to_numpy())[big],
+                        f.sigma_phase_deg.to_numpy()[big]),
+            "cg": _z(np.concatenate([(f.cg_x_ft - tr.x_ft)[late], (f.cg_y_ft - tr.y_ft)[late]]),
+                     np.tile(f.sigma_cg_lateral_ft.to_numpy()[late], 2))}
+
+
+def _check(per_drop: list[dict[str, np.ndarray]]):
+    """The issue's bounds on the four drops pooled; each drop alone within 0.5-2 in RMS z.
+    The errors are correlated over up to a second, so one 4-s window holds few independent
+    samples and its fraction within 1 sigma scatters by about 0.1: a single drop cannot
+    decide the 55-80 % bound, four together can."""
     bad = {}
-    for name in names:
-        z, frac = stats[f"{name}_z_rms"], stats[f"{name}_in_1sigma"]
-        if not (0.7 <= z <= 1.4 and 0.55 <= frac <= 0.80):
-            bad[name] = (round(z, 2), round(frac, 2))
+    for name in per_drop[0]:
+        z = np.concatenate([d[name] for d in per_drop])
+        rms, frac = float(np.sqrt(np.mean(z ** 2))), float(np.mean(np.abs(z) < 1))
+        each = [float(np.sqrt(np.mean(d[name] ** 2))) for d in per_drop]
+        if not (0.7 <= rms <= 1.4 and 0.55 <= frac <= 0.80
+                and all(0.5 <= e <= 2.0 for e in each)):
+            bad[name] = (round(rms, 2), round(frac, 2), [round(e, 2) for e in each])
     return bad
 
 
 @pytest.mark.parametrize("cam", TOP)
-def test_each_cameras_sigmas_cover_the_truth(drop, cam):
-    out, window, fd = drop
-    traj = pd.read_csv(out / "truth" / "trajectory.csv")
-    stats = sigma_honesty(fd.cameras[cam].table, pd.read_csv(out / "truth" / f"{cam}.csv"),
-                          traj, t_min=window[0])
-    assert not _honest(stats, ("alpha", "phase", "base_px", "cg")), stats
+def test_each_cameras_sigmas_cover_the_truth(drops, cam):
+    bad = _check([_camera_z(f, w, fd, cam) for f, w, fd in drops])
+    assert not bad, bad
 
 
-def test_the_fused_sigmas_cover_the_truth(drop):
-    out, window, fd = drop
-    stats = fused_honesty(fd, out / "truth", t_min=window[0])
-    assert not _honest(stats, ("alpha", "phase", "cg")), stats
+def test_the_fused_sigmas_cover_the_truth(drops):
+    bad = _check([_fused_z(f, w, fd) for f, w, fd in drops])
+    assert not bad, bad
