@@ -350,6 +350,11 @@ def summarize(data: DropData, theta: dict[str, float], free: list[str],
     fi = [carry.index(k) for k in free]
     F_free = info[np.ix_(fi, fi)]
     notes = _identifiability(params, cov_c[ia, ia], prior, free, F_free)
+    # how much of each priored coefficient's information came from the data: 1 - posterior
+    # variance over the prior's (0: the prior alone, 1: the data alone)
+    channels["information_from_data"] = {
+        k: json_num(1.0 - cov_c[carry.index(k), carry.index(k)] / priors[k][1] ** 2)
+        for k in priors if k in carry and k in free}
     rms = float(np.sqrt(np.mean((r[:n_xi] * np.tile(data.sigma_deg, 2)) ** 2)))
     warn = []
     if not converged:
