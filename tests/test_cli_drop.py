@@ -72,7 +72,7 @@ def test_drop_outputs(first_run):
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit
     assert set(fit["params"]["C_dyn"]) >= {"value", "sigma"}
-    assert {"C_malpha", "C_Lalpha"} <= set(fit["params"]) and "C_D" in fit["fixed"]
+    assert {"C_malpha", "C_Lalpha", "C_D"} <= set(fit["params"]) and "C_D" not in fit["fixed"]
     assert "Cdyn" not in json.dumps(fit) and "C_dyn_given_C_Lalpha" in fit
     assert {"named_cause", "baseline", "extended", "gain", "candidates", "evidence"} <= set(diag)
     assert {"rms_deg", "C_dyn"} <= set(diag["baseline"]) and isinstance(diag["evidence"], str)

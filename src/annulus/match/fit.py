@@ -274,7 +274,9 @@ def _path_weight(data: DropData, r: np.ndarray, n_par: int) -> float:
     _, s2p, tp = scaled_information(np.zeros((len(rp), 0)), rp, n_par)
     if not (s2p > 0 and tp > 0):
         return data.path_weight
-    return float(math.sqrt(s2x * tx / (s2p * tp)))
+    # a statistical estimate: 3 figures, so rounding in the residuals' sums cannot steer the
+    # second solve
+    return float(f"{math.sqrt(s2x * tx / (s2p * tp)):.3g}")
 
 
 def summarize(data: DropData, theta: dict[str, float], free: list[str],

@@ -247,8 +247,12 @@ def path_residuals(data: DropData, cg_sim: np.ndarray | None) -> np.ndarray:
             return np.vstack([x[:1], (x[1:] - phi * x[:-1]) / c])
 
         d, A = white(d), white(A)
-    coef, *_ = np.linalg.lstsq(A, d, rcond=None)
-    return (data.path_weight * (d - A @ coef)).T.reshape(-1)
+    # the line by its 2 x 2 normal equations, summed in one order whatever the process's
+    # BLAS threads (a pool's fit must be byte for byte the one process's)
+    g = np.array([[np.sum(A[:, i] * A[:, j]) for j in range(2)] for i in range(2)])
+    b = np.array([[np.sum(A[:, i] * d[:, k]) for k in range(2)] for i in range(2)])
+    coef = np.linalg.solve(g, b)
+    return (data.path_weight * (d - (A[:, :1] * coef[0] + A[:, 1:] * coef[1]))).T.reshape(-1)
 
 
 def all_residuals(data: DropData, theta: dict[str, float]) -> np.ndarray:
