@@ -2,12 +2,17 @@
 traceback; ^C is exit 130. A fault of the system rather than of the input (a read-only
 output folder, a full disk, a file that vanished: any OSError) is also one line, naming the
 path and the OS's reason, and also exit 2. Outputs are written atomically
-(`annulus.footage.atomic`), so after such a fault an earlier output file is still whole."""
+(`annulus.footage.atomic`), so after such a fault an earlier output file is still whole.
+SIGTERM is handled as ^C (every pool shut down and its workers ended; exit 143); a closed
+stderr does not stop a command (docs/robustness.md)."""
 
 from __future__ import annotations
 
 import functools
+import os
+import signal
 import sys
+import threading
 from collections.abc import Callable
 
 from annulus.errors import InputError
@@ -17,18 +22,45 @@ def _one_line(text: str) -> str:
     return text.replace("\r", " ").replace("\n", " ")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like ^C, so that every `finally` and every
+    pool's clean-up runs and no worker process outlives the command."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _on_sigterm():
+    """Install the SIGTERM handler (main thread, default handler only); the old one."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return None
+    return signal.signal(signal.SIGTERM, _raise_terminated)
+
+
 def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     def wrap(fn: Callable[..., int]) -> Callable[..., int]:
         @functools.wraps(fn)
         def main(argv: list[str] | None = None) -> int:
+            if sys.stderr is None:  # started with stderr closed: the command still runs
+                sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (for the process's life)
+            old = _on_sigterm()
             try:
                 return fn(argv)
             except InputError as e:
                 print(f"{prog}: error: {_one_line(str(e))}", file=sys.stderr)
                 return e.exit_code
+            except Terminated:
+                print(f"{prog}: terminated", file=sys.stderr)
+                return 128 + signal.SIGTERM
             except KeyboardInterrupt:
                 print(f"{prog}: interrupted", file=sys.stderr)
                 return 130
+            except RecursionError:
+                print(f"{prog}: error: input nested too deeply", file=sys.stderr)
+                return 2
             except BrokenPipeError:
                 return 0
             except OSError as e:
@@ -38,5 +70,16 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
                 print(f"{prog}: error: {_one_line(f'{where}{e.strerror or e}')}",
                       file=sys.stderr)
                 return 2
+            finally:
+                if old is not None:
+                    signal.signal(signal.SIGTERM, old)
         return main
     return wrap
+
+
+def cap_workers(n: int, field: str = "--workers") -> int:
+    """--workers checked (>= 1) and capped at the cores: more processes than cores only
+    cost memory and start-up."""
+    if n < 1:
+        raise InputError(f"must be >= 1, got {n}", field=field)
+    return max(1, min(n, os.cpu_count() or 1))

@@ -8,10 +8,12 @@ import sys
 import numpy as np
 
 from annulus.cli.common import guarded
-from annulus.errors import InputError
+from annulus.errors import InputError, computing
+from annulus.footage.safe_io import finite_or_error
 from annulus.physics.effects import EFFECTS, apply_effect
 from annulus.physics.observables import observables
 from annulus.physics.sixdof import SimParams, simulate
+from annulus.world.limits import COEFF_MAX, ROLL_RPS_MAX, bounded
 from annulus.world.registry import model
 
 COLUMNS = ["t_s", "z_ft", "speed_fps", "alpha_t_deg", "phase_deg", "p_rps"]
@@ -59,16 +61,27 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(f"must be finite, got {v}", field="--" + name.replace("_", "-"))
     if not 0.0 <= a.alpha0_deg < 90.0:
         raise InputError("must be in [0, 90)", field="--alpha0-deg")
+    bounded(a.roll_rps, -ROLL_RPS_MAX, ROLL_RPS_MAX, "--roll-rps")
+    for name in ("cdyn", "cmalpha", "clalpha"):
+        if getattr(a, name) is not None:
+            bounded(getattr(a, name), -COEFF_MAX, COEFF_MAX, "--" + name)
+    bounded(a.phase0_deg, -1.0e4, 1.0e4, "--phase0-deg")
+    if sys.stdout is None:  # started with stdout closed: the table would go nowhere
+        raise InputError("stdout is closed: nowhere to write the table")
     sp = SimParams(model(a.model), a.roll_rps, a.cdyn, Cmalpha=a.cmalpha, CLalpha=a.clalpha,
                    alpha0_deg=a.alpha0_deg, phase0_deg=a.phase0_deg)
     if a.effect_param and a.effect == "none":
         raise InputError("--effect-param given without --effect")
     sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
-    traj = simulate(sp)
-    end = traj.t_net_s if np.isfinite(traj.t_net_s) else traj.t[-1]
-    times = np.arange(0.0, end + 1e-9, 0.01)
-    ob = observables(traj, times)
-    ob[COLUMNS].to_csv(sys.stdout, index=False, float_format="%.6g", lineterminator="\n")
+    with computing("the simulation", "--cdyn"):
+        traj = simulate(sp)
+        end = traj.t_net_s if np.isfinite(traj.t_net_s) else traj.t[-1]
+        times = np.arange(0.0, end + 1e-9, 0.01)
+        ob = observables(traj, times)
+    finite_or_error(ob[COLUMNS].to_numpy(float), "the simulated drop", field="--cdyn/--effect")
+    text = ob[COLUMNS].to_csv(index=False, float_format="%.6g", lineterminator="\n")
+    sys.stdout.write(text)
+    sys.stdout.flush()
     return 0
 
 

@@ -8,10 +8,11 @@ import io
 import sys
 from pathlib import Path
 
-from annulus.cli.common import guarded
+from annulus.cli.common import cap_workers, guarded
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
 from annulus.footage.manifest import read_manifest
+from annulus.footage.safe_io import check_outputs, file_status, input_path, safe_resolve
 from annulus.footage.sidecar import camera_for_clip
 from annulus.world.fields import load_toml
 from annulus.world.registry import Model, camera_profiles, model
@@ -41,7 +42,7 @@ def model_for_clip(clip: Path, model_id: str | None) -> Model:
             return model(model_id)
         except InputError as e:
             raise InputError(e.reason, field="--model") from None
-    clip = clip.resolve()
+    clip = safe_resolve(clip)
     unread = []  # manifests (TOML files with [drop] and [clips]) that could not be read
     for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
         for mf in sorted(folder.glob("*.toml")):
@@ -55,7 +56,7 @@ def model_for_clip(clip: Path, model_id: str | None) -> Model:
                 if looks:
                     unread.append(str(e))
                 continue
-            if any((m.folder / c).resolve() == clip for c in (*m.top, *m.side)):
+            if any(safe_resolve(m.folder / c) == clip for c in (*m.top, *m.side)):
                 return m.model
     why = f" (not read: {unread[0]})" if unread else ""
     raise InputError(f"no drop manifest names this clip{why}: give --model", clip)
@@ -66,10 +67,22 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     if a.workers < 1:
         raise InputError("must be >= 1", field="--workers")
-    clip = Path(a.clip)
-    if not clip.exists():
+    a.workers = cap_workers(a.workers)
+    clip = input_path(a.clip)
+    if file_status(clip) is None:
         raise InputError("clip not found", clip)
-    spec = camera_for_clip(clip if clip.is_dir() else clip.parent, a.camera)
+    folder = clip if clip.is_dir() else clip.parent
+    # outputs never over inputs: not a frame, the video, the sidecar, a manifest; not each other
+    check_outputs({"--out": a.out, "--rerun": a.rerun},
+                  [clip, folder / "camera.toml",
+                   *(mf for up in safe_resolve(clip).parents[:3] for mf in up.glob("*.toml"))],
+                  [folder])
+    for o in (a.out, a.rerun):
+        if o is not None:
+            input_path(o)
+    if a.out is None and sys.stdout is None:
+        raise InputError("stdout is closed: give --out", field="--out")
+    spec = camera_for_clip(folder, a.camera)
     m = model_for_clip(clip, a.model)
     from annulus.track.run import track_clip
 

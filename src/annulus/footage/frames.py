@@ -16,8 +16,9 @@ import cv2
 import numpy as np
 
 from annulus.errors import InputError
+from annulus.footage.safe_io import decode_image, input_path
 
-FRAME_RE = re.compile(r"^frame_(\d+)\.(png|tif|tiff)$", re.IGNORECASE)
+FRAME_RE = re.compile(r"^frame_([0-9]+)\.(png|tif|tiff)$", re.IGNORECASE | re.ASCII)
 VIDEO_EXT = {".avi", ".mkv", ".mov", ".mp4", ".nut"}
 
 
@@ -56,7 +57,7 @@ class FrameSource:
     type or layout is yielded with `image=None` like an undecodable one."""
 
     def __init__(self, path: str | Path, shape: tuple[int, int] | None = None):
-        self.path = Path(path)
+        self.path = input_path(path)  # OpenCV crashes on a name that is not UTF-8
         self.shape = None if shape is None else (int(shape[0]), int(shape[1]))
         self.video = self.path.is_file() and self.path.suffix.lower() in VIDEO_EXT
         if self.video:
@@ -124,11 +125,12 @@ class FrameSource:
                 if not f.is_file():
                     yield Frame(k, None, "not a regular file")
                     continue
-                if f.stat().st_size == 0:
-                    yield Frame(k, None, "empty file")
+                # the header checked before decoding; a FIFO or device never opened
+                img = decode_image(f, self.shape)
+                if isinstance(img, str):
+                    yield Frame(k, None, img)
                     continue
-                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-                g = None if img is None else _to_grey(img)
+                g = _to_grey(img)
             except (OSError, cv2.error, MemoryError, ValueError):
                 img = g = None
             if img is None or g is None:

@@ -2,18 +2,35 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import tomli_w
 
 from annulus.errors import InputError
+from annulus.footage.safe_io import input_path, safe_resolve
 from annulus.world.fields import Table, load_toml
 from annulus.world.registry import WORLD, Model, model, model_from_table
 
 MODEL_FIELDS = ("shape", "half_angle_deg", "weight_lb", "I_slug_ft2", "Ix_slug_ft2",
                 "cg_over_d_from_nose", "nose_to_base_in", "light_depth_in", "edge_radius_in",
                 "CD", "CLalpha", "Cmalpha")
+
+
+MAX_RELEASE_FT = 5000.0           # far above any building
+MIN_FALL_FT = 20.0
+RHO_RANGE = (1.0e-4, 1.0e-2)      # slug/ft^3: air from 30 km up to a deep mine (0.00238 at sea level)
+_SAFE_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}", re.ASCII)
+
+
+def drop_id(t: Table, key: str = "id") -> str:
+    """A drop id that is a safe file name (drops of a campaign go in DIR/<id>/)."""
+    v = t.string(key)
+    if not _SAFE_ID.fullmatch(v) or ".." in v:
+        raise t.error(key, f"{v[:60]!r} is not a safe file name (letters, digits, '.', '_', "
+                           "'+', '-'; starting with a letter or digit; at most 100)")
+    return v
 
 
 @dataclass(frozen=True)
@@ -40,17 +57,20 @@ class Manifest:
 
 def _clip_list(t: Table, key: str, folder: Path, path: Path, check: bool) -> tuple[str, ...]:
     clips = t.strings(key, default=[])
-    root = folder.resolve()
+    root = safe_resolve(folder)
     for c in clips:
         shown = c if len(c) <= 80 else c[:77] + "..."
         if not c.strip() or "\x00" in c:
             raise t.error(key, f"clip path {shown!r} is empty or holds a NUL character")
         p = Path(c)
         try:
-            full = (folder / p).resolve()
+            input_path(p, t.name(key))
+            full = safe_resolve(folder / p, t.name(key))
             if p.is_absolute() or (full != root and root not in full.parents):
                 raise t.error(key, f"clip path {shown!r} escapes the manifest's folder")
             is_dir = full.is_dir()
+        except InputError as e:
+            raise t.error(key, f"clip path {shown!r}: {e.reason}") from None
         except (OSError, ValueError) as e:
             why = getattr(e, "strerror", None) or str(e)
             raise t.error(key, f"clip path {shown!r} is not a usable path ({why})") from None
@@ -78,12 +98,18 @@ def read_manifest(path: str | Path, check_clips: bool = True) -> Manifest:
         m, inline = model_from_table(t.table("model"), "inline"), True
     else:
         raise d.error("model", "missing field (a model id or an inline [model] table)")
-    rel = d.number("release_height_ft", WORLD.release_point_ft[2], positive=True)
+    # physical bounds: a drop inside a building (WORLD.md: 466 ft), in air
+    rel = d.number("release_height_ft", WORLD.release_point_ft[2], positive=True,
+                   hi=MAX_RELEASE_FT)
     net = d.number("net_height_ft", WORLD.net_height_ft, lo=0.0)
     if net >= rel:
         raise d.error("net_height_ft", "must be below release_height_ft")
+    if rel - net < MIN_FALL_FT:
+        raise d.error("net_height_ft", f"leaves a fall of {rel - net:g} ft (at least "
+                                       f"{MIN_FALL_FT:g} ft: the cameras film 1 s and more)")
     a = t.table("atmosphere", required=False)
-    rho = a.number("density_slug_ft3", positive=True) if a is not None else WORLD.density_slug_ft3
+    rho = a.number("density_slug_ft3", lo=RHO_RANGE[0], hi=RHO_RANGE[1]) if a is not None \
+        else WORLD.density_slug_ft3
     c = t.table("clips")
     c.unknown({"top", "side"})
     top = _clip_list(c, "top", path.parent, path, check_clips)
@@ -91,7 +117,7 @@ def read_manifest(path: str | Path, check_clips: bool = True) -> Manifest:
     if not top and not side:
         raise c.error("top", "the manifest names no clips")
     return Manifest(
-        id=d.string("id"), model=m, release_height_ft=rel, net_height_ft=net,
+        id=drop_id(d), model=m, release_height_ft=rel, net_height_ft=net,
         nominal_roll_rps=d.number("nominal_roll_rps", lo=-100, hi=100),
         density_slug_ft3=rho, top=top, side=side, path=path, inline_model=inline)
 

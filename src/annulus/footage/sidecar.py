@@ -3,6 +3,7 @@ field, plus the pose and marks actually used."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -20,6 +21,7 @@ _POSE = ("position_ft", "look_at_ft", "image_up")
 _MARKS = ("release_lamp_ft", "timing_lamp_box_px", "timing_period_s", "timing_pulse_s")
 # Bounds far outside any real camera or building: they only keep the arithmetic finite.
 MAX_FT = 1.0e5
+MIN_FOV_DEG, MAX_FOV_DEG = 0.05, 120.0  # the picture's diagonal field of view
 
 
 def _intrinsics(t: Table | None, base: Intrinsics) -> Intrinsics:
@@ -47,6 +49,20 @@ def _intrinsics(t: Table | None, base: Intrinsics) -> Intrinsics:
     cx, cy = intr.principal_point_px
     if not (0 <= cx < intr.width_px and 0 <= cy < intr.height_px):
         raise t.error("principal_point_px", "lies outside the frame")
+    # physical together, not only each in range: the picture's field of view, and a lens
+    # whose distortion does not fold the picture's corners back (r_d = r (1 + k1 r^2) must
+    # grow out to the corner: 1 + 3 k1 r^2 > 0)
+    half = 0.5 * math.hypot(intr.width_px, intr.height_px) * intr.pixel_pitch_mm
+    fov = 2.0 * math.degrees(math.atan(half / intr.focal_length_mm))
+    if not MIN_FOV_DEG <= fov <= MAX_FOV_DEG:
+        raise t.error("focal_length_mm",
+                      f"with pixel_pitch_mm {intr.pixel_pitch_mm:g} over {intr.width_px}x"
+                      f"{intr.height_px} pixels the field of view is {fov:.3g} deg "
+                      f"(a camera here sees {MIN_FOV_DEG:g}-{MAX_FOV_DEG:g} deg)")
+    r2 = (half / intr.focal_length_mm) ** 2
+    if 1.0 + 3.0 * intr.radial_k1 * r2 <= 0.0:
+        raise t.error("radial_k1", "folds the picture's corners back (1 + 3 k1 r^2 <= 0 "
+                                   "at the corner)")
     return intr
 
 
@@ -69,8 +85,13 @@ def _pose(t: Table | None, base: Pose) -> Pose:
     return pose
 
 
-def _marks(t: Table | None, base: Marks, intr: Intrinsics) -> Marks:
+def _marks(t: Table | None, base: Marks, intr: Intrinsics, path: str | Path) -> Marks:
+    fps = intr.nominal_fps
     if t is None:
+        if base.timing_period_s * fps < 2.0:
+            raise InputError(f"timing_period_s {base.timing_period_s:g} s is shorter than two "
+                             f"frames at nominal_fps {fps:g}", path,
+                             "intrinsics.nominal_fps")
         return base
     t.unknown(set(_MARKS))
     box = t.vector("timing_lamp_box_px", 4, base.timing_lamp_box_px)
@@ -87,6 +108,11 @@ def _marks(t: Table | None, base: Marks, intr: Intrinsics) -> Marks:
                   timing_pulse_s=t.number("timing_pulse_s", base.timing_pulse_s, positive=True))
     if marks.timing_pulse_s >= marks.timing_period_s:
         raise t.error("timing_pulse_s", "must be shorter than timing_period_s")
+    # the lamp's pulses against the frame rate: a period of fewer than two frames cannot be
+    # told from its aliases (and the clock's fit has nothing to hold on to)
+    if marks.timing_period_s * fps < 2.0:
+        raise t.error("timing_period_s", f"{marks.timing_period_s:g} s is shorter than two "
+                                         f"frames at nominal_fps {fps:g}")
     return marks
 
 
@@ -103,7 +129,7 @@ def parse_sidecar(data: dict, path: str | Path, profile: str | None = None) -> C
         raise InputError(e.reason, path, "profile") from None
     intr = _intrinsics(t.table("intrinsics", required=False), base.intrinsics)
     pose = _pose(t.table("pose", required=False), base.pose)
-    marks = _marks(t.table("marks", required=False), base.marks, intr)
+    marks = _marks(t.table("marks", required=False), base.marks, intr, path)
     return replace(base, intrinsics=intr, pose=pose, marks=marks)
 
 
@@ -118,7 +144,7 @@ def read_sidecar(path: str | Path, profile: str | None = None) -> CameraSpec:
 def camera_for_clip(clip_dir: str | Path, profile: str | None) -> CameraSpec:
     """The clip's sidecar where there is one (checked against `profile`), else the profile."""
     side = Path(clip_dir) / SIDECAR
-    if side.exists():
+    if side.exists() or side.is_symlink():  # a dangling link or a loop: load_toml says which
         return parse_sidecar(load_toml(side), side, profile)
     if profile is None:
         raise InputError("no camera.toml in the clip and no --camera profile given", clip_dir)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 
 from annulus.errors import InputError
 from annulus.physics.sixdof import SimParams
+from annulus.world.limits import EFFECT_FACTOR
 
 ALPHA_15 = math.radians(15.0)
 _RUN_FT = 466.0 - 7.0
@@ -137,7 +138,8 @@ def effect(name: str) -> Effect:
 
 def resolve_params(name: str, given: dict[str, float]) -> dict[str, float]:
     """The effect's parameters with defaults filled in; unknown keys are errors. Values outside
-    WORLD.md's range are allowed (tests probe beyond it) but must be finite."""
+    WORLD.md's range are allowed (tests probe beyond it) but must be finite and within
+    `EFFECT_FACTOR` times it."""
     e = effect(name)
     out = {k: p.default for k, p in e.params.items()}
     for k, val in given.items():
@@ -146,6 +148,12 @@ def resolve_params(name: str, given: dict[str, float]) -> dict[str, float]:
                              f"(it has: {', '.join(e.params) or 'none'})", field="effect_param")
         if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
             raise InputError(f"parameter {k!r} must be a finite number, got {val!r}",
+                             field="effect_param")
+        p = e.params[k]
+        lim = EFFECT_FACTOR * max(abs(p.lo), abs(p.hi))
+        if abs(val) > lim:
+            raise InputError(f"parameter {k!r} must be within +-{lim:g} (WORLD.md's range "
+                             f"{p.lo:g}-{p.hi:g}{' ' + p.unit if p.unit else ''}), got {val!r}",
                              field="effect_param")
         out[k] = float(val)
     return out

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from annulus.errors import InputError
+from annulus.footage.manifest import drop_id
 from annulus.physics.effects import apply_effect, effect, resolve_params
 from annulus.physics.sixdof import SimParams
 from annulus.world.fields import Table, load_toml
@@ -147,7 +148,7 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
     r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg"})
     name, params = _effect(top.table("effect", required=False))
     return DropDescription(
-        id=d.string("id"), model=m, roll_rps=roll, seed=seed,
+        id=drop_id(d), model=m, roll_rps=roll, seed=seed,
         nominal_roll_rps=d.number("nominal_roll_rps", roll),
         Cdyn=c.number("Cdyn"), **opt,
         alpha0_deg=r.number("alpha0_deg", 4.0, lo=0.0, hi=89.0),

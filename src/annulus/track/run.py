@@ -232,6 +232,18 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
+def end_pool(pool: ProcessPoolExecutor) -> None:
+    """Shut an interrupted pool down now: its workers ended (not left to finish their runs
+    of frames after the command has gone), then joined."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(5)
+
+
 @atexit.register
 def _close_pool() -> None:
     for pool in _POOL.values():
@@ -257,7 +269,7 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
             for fut in futures:
                 fut.cancel()
             _POOL.pop(workers, None)   # a broken or interrupted pool is not reused
-            pool.shutdown(wait=False, cancel_futures=True)
+            end_pool(pool)
             raise
     if progress:
         print(file=sys.stderr)

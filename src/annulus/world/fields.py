@@ -11,21 +11,21 @@ from annulus.errors import InputError
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    path = Path(path)
+    """A TOML file's tables: a regular UTF-8 file of at most `MAX_TOML_BYTES`, parsed without
+    letting the parser's recursion through (deeply nested arrays). Every failure is an
+    InputError naming the file."""
+    from annulus.footage.safe_io import MAX_TOML_BYTES, read_input, shown
+
     try:
-        text = path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, expected a TOML file", path) from None
+        text = read_input(path, MAX_TOML_BYTES, "TOML file").decode("utf-8")
     except UnicodeDecodeError:
-        raise InputError("not UTF-8 text", path) from None
-    except OSError as e:
-        raise InputError(f"cannot read ({e.strerror})", path) from None
+        raise InputError("not UTF-8 text", shown(path)) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"not valid TOML ({e})", path) from None
+        raise InputError(f"not valid TOML ({e})", shown(path)) from None
+    except RecursionError:
+        raise InputError("not valid TOML (nested too deeply)", shown(path)) from None
 
 
 class Table:
