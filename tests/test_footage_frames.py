@@ -42,9 +42,11 @@ def test_bad_frames_are_values_not_errors(tmp_path):
 def test_every_frame_decoded_once_in_order(tmp_path, monkeypatch):
     for k in (5, 3, 9, 4):
         cv2.imwrite(str(tmp_path / f"frame_{k:06d}.png"), _img(k))
+    from annulus.footage import safe_io
+
     calls = []
-    real = cv2.imread
-    monkeypatch.setattr(cv2, "imread", lambda p, f: calls.append(p) or real(p, f))
+    real = safe_io.read_input  # every frame file is read through it, then decoded from bytes
+    monkeypatch.setattr(safe_io, "read_input", lambda p, *a: calls.append(str(p)) or real(p, *a))
     assert [f.image.mean() for f in FrameSource(tmp_path)] == [3, 4, 5, 9]
     assert len(calls) == len(set(calls)) == 4
 

@@ -37,6 +37,25 @@ TRACK_CODE = (*BASE, "track", "geometry", "footage", "world", "physics")
 FUSE_CODE = (*TRACK_CODE, "fuse")
 FIT_CODE = (*BASE, "match", "physics", "world")
 DIAG_CODE = (*FIT_CODE, "diagnose", "fuse")
+def check_profiles(m) -> None:
+    """Two clip folders of one camera profile would write one track over the other (tracks
+    are kept per profile): an error naming both, before anything is tracked."""
+    from annulus.footage.sidecar import read_sidecar
+
+    seen: dict[str, str] = {}
+    for rel, folder in m.clip_dirs().items():
+        try:
+            profile = read_sidecar(folder).profile if folder.is_dir() else None
+        except InputError:
+            continue   # `fuse` notes it
+        if profile is None:
+            continue
+        if profile in seen:
+            raise InputError(f"clips {seen[profile]!r} and {rel!r} are both camera {profile!r}"
+                             " (one track would overwrite the other)", m.path, "clips")
+        seen[profile] = rel
+
+
 _STARTED: set[int] = set()  # worker counts whose pool this process started for tracking
 
 
@@ -130,6 +149,7 @@ class DropStages:
         if self.client is None and self.workers <= 1:
             return
         m = read_manifest(manifest_path, check_clips=False)
+        check_profiles(m)
         for folder in m.clip_dirs().values():
             if not folder.is_dir() or ("track", str(folder)) in self.pending:
                 continue
@@ -212,9 +232,10 @@ class DropStages:
         memo = (str(manifest_path), paper_from_s)
         if memo in self._fused:
             return self._fused[memo]
+        m = read_manifest(manifest_path, check_clips=False)
+        check_profiles(m)
         if self.client is None:
             self.submit_tracks(manifest_path)
-        m = read_manifest(manifest_path, check_clips=False)
         tracks, notes, missing, inputs = {}, [], [], []
         for rel, folder in m.clip_dirs().items():
             if not folder.is_dir():

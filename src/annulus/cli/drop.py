@@ -28,10 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from annulus.cli.common import guarded
+from annulus.cli.common import cap_workers, guarded
 from annulus.diagnose.residuals import body_lines_hz
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
+from annulus.footage.safe_io import check_drop_outputs, input_path
 
 
 class _Parser(argparse.ArgumentParser):
@@ -225,9 +226,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="run on this Dask scheduler (e.g. tcp://host:8786); default: local "
                         "processes")
     a = p.parse_args(argv)
-    if a.workers < 1:
-        raise InputError("must be >= 1", field="--workers")
-    out = Path(a.out)
+    a.workers = cap_workers(a.workers)
+    out = input_path(a.out, "--out")
     cache_dir = None if a.no_cache else out / ".cache"
     from annulus.footage.manifest import read_manifest
 
@@ -239,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         if mid in ids and len(a.manifests) > 1:
             raise InputError(f"drop id {mid!r} also in {ids[mid]}", mf, field="drop.id")
         ids[mid] = mf
+    check_drop_outputs(out, list(ids.values()))
     client = None if a.scheduler is None else _connect(a.scheduler)
     try:
         return _run(a, ids, out, cache_dir, client)

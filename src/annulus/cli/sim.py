@@ -72,13 +72,17 @@ def main(argv: list[str] | None = None) -> int:
                    alpha0_deg=a.alpha0_deg, phase0_deg=a.phase0_deg)
     if a.effect_param and a.effect == "none":
         raise InputError("--effect-param given without --effect")
-    sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
-    with computing("the simulation", "--cdyn"):
+    try:
+        sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
+    except InputError as e:
+        raise InputError(e.reason, field="--effect-param" if a.effect_param else "--effect") \
+            from None
+    with computing("the simulation", "options"):
         traj = simulate(sp)
         end = traj.t_net_s if np.isfinite(traj.t_net_s) else traj.t[-1]
         times = np.arange(0.0, end + 1e-9, 0.01)
         ob = observables(traj, times)
-    finite_or_error(ob[COLUMNS].to_numpy(float), "the simulated drop", field="--cdyn/--effect")
+    finite_or_error(ob[COLUMNS].to_numpy(float), "the simulated drop", field="options")
     text = ob[COLUMNS].to_csv(index=False, float_format="%.6g", lineterminator="\n")
     sys.stdout.write(text)
     sys.stdout.flush()

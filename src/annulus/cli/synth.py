@@ -11,9 +11,11 @@ import argparse
 import math
 import sys
 import time
+from pathlib import Path
 
-from annulus.cli.common import guarded
-from annulus.errors import InputError
+from annulus.cli.common import cap_workers, guarded
+from annulus.errors import InputError, computing
+from annulus.footage.safe_io import safe_resolve
 from annulus.synth.description import load_description
 from annulus.synth.drop import default_workers, plan_drop, render_drop
 
@@ -52,9 +54,13 @@ def build_parser() -> argparse.ArgumentParser:
 @guarded("annulus-synth")
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    if a.workers < 1:
-        raise InputError(f"must be >= 1, got {a.workers}", field="--workers")
+    a.workers = cap_workers(a.workers)
+    out = Path(a.out)
     desc = load_description(a.description)
+    # the description is not one of the outputs (DIR/manifest.toml, DIR/truth/, DIR/clips/)
+    d, o = safe_resolve(a.description), safe_resolve(out)
+    if d == o / "manifest.toml" or o / "truth" in d.parents or o / "clips" in d.parents:
+        raise InputError(f"{a.description} would be overwritten by the output", field="--out")
     cams = None
     if a.cameras is not None:
         cams = list(dict.fromkeys(c.strip() for c in a.cameras.split(",") if c.strip()))
@@ -62,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError("no camera named", field="--cameras")
     window = parse_window(a.window) if a.window is not None else None
     t0 = time.time()
-    plan = plan_drop(desc, cams, window)
+    with computing("the drop's simulation", file=a.description):
+        plan = plan_drop(desc, cams, window)
     tables = render_drop(plan, a.out, workers=a.workers, progress=not a.quiet)
     if not a.quiet:
         n = sum(len(t) for t in tables.values())

@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.workers < 1:
         raise InputError("must be >= 1", field="--workers")
     a.workers = cap_workers(a.workers)
-    clip = input_path(a.clip)
+    clip = Path(a.clip)
     if file_status(clip) is None:
         raise InputError("clip not found", clip)
     folder = clip if clip.is_dir() else clip.parent
@@ -77,9 +77,8 @@ def main(argv: list[str] | None = None) -> int:
                   [clip, folder / "camera.toml",
                    *(mf for up in safe_resolve(clip).parents[:3] for mf in up.glob("*.toml"))],
                   [folder])
-    for o in (a.out, a.rerun):
-        if o is not None:
-            input_path(o)
+    if a.rerun is not None:
+        input_path(a.rerun, "--rerun")  # the recorder takes UTF-8 paths only
     if a.out is None and sys.stdout is None:
         raise InputError("stdout is closed: give --out", field="--out")
     spec = camera_for_clip(folder, a.camera)

@@ -57,10 +57,11 @@ class FrameSource:
     type or layout is yielded with `image=None` like an undecodable one."""
 
     def __init__(self, path: str | Path, shape: tuple[int, int] | None = None):
-        self.path = input_path(path)  # OpenCV crashes on a name that is not UTF-8
+        self.path = Path(path)
         self.shape = None if shape is None else (int(shape[0]), int(shape[1]))
         self.video = self.path.is_file() and self.path.suffix.lower() in VIDEO_EXT
         if self.video:
+            input_path(self.path)  # OpenCV crashes on a name that is not UTF-8
             ok, n = False, 0.0
             try:
                 cap = cv2.VideoCapture(str(self.path))

@@ -228,3 +228,23 @@ def finite_or_error(values, what: str, field: str | None = None,
     if a.size and not np.isfinite(a).all():
         raise InputError(f"{what} is not finite: the inputs are outside what the model "
                          "can compute", file, field)
+
+
+def check_drop_outputs(out: str | Path, manifests: Iterable[str | Path]) -> None:
+    """annulus-drop's --out must not be (or be inside) one of the manifests' clip folders,
+    and none of its outputs may be a manifest."""
+    from annulus.footage.manifest import read_manifest
+
+    r = safe_resolve(out, "--out")
+    for mf in manifests:
+        mr = safe_resolve(mf)
+        if r == mr or mr in r.parents:
+            raise InputError(f"{shown(out)} is the manifest {shown(mf)} or under it",
+                             field="--out")
+        m = read_manifest(mf, check_clips=False)
+        for rel, folder in m.clip_dirs().items():
+            f = safe_resolve(folder)
+            if r == f or f in r.parents:
+                raise InputError(f"{shown(out)} is inside the clip folder {rel!r} of "
+                                 f"{shown(mf)}: outputs would be mixed with footage",
+                                 field="--out")

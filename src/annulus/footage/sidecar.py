@@ -105,7 +105,8 @@ def _marks(t: Table | None, base: Marks, intr: Intrinsics, path: str | Path) -> 
                   timing_lamp_box_px=(x0, y0, x1, y1),
                   timing_period_s=t.number("timing_period_s", base.timing_period_s,
                                            positive=True, hi=60.0),
-                  timing_pulse_s=t.number("timing_pulse_s", base.timing_pulse_s, positive=True))
+                  timing_pulse_s=t.number("timing_pulse_s", base.timing_pulse_s, positive=True,
+                                          lo=1.0e-5))
     if marks.timing_pulse_s >= marks.timing_period_s:
         raise t.error("timing_pulse_s", "must be shorter than timing_period_s")
     # the lamp's pulses against the frame rate: a period of fewer than two frames cannot be

@@ -34,6 +34,7 @@ from annulus.footage.manifest import drop_id
 from annulus.physics.effects import apply_effect, effect, resolve_params
 from annulus.physics.sixdof import SimParams
 from annulus.world.fields import Table, load_toml
+from annulus.world.limits import CD_RANGE, COEFF_MAX, ROLL_RPS_MAX
 from annulus.world.registry import Model, model
 
 DEFECT_MODES = ("random", "none", "max")
@@ -135,22 +136,25 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
         m = model(d.string("model"))
     except InputError as e:
         raise d.error("model", e.reason) from None
-    roll = d.number("roll_rps")
+    roll = d.number("roll_rps", lo=-ROLL_RPS_MAX, hi=ROLL_RPS_MAX)
     seed = d.integer("seed", lo=0)
     c = top.table("coefficients", required=False)
     if c is None:
         raise top.error("coefficients", "missing table (Cdyn is required)")
     c.unknown({"Cdyn", "Cmalpha", "CLalpha", "CD"})
-    opt = {k: (c.number(k) if c.has(k) else None) for k in ("Cmalpha", "CLalpha", "CD")}
+    opt = {k: (c.number(k, lo=-COEFF_MAX, hi=COEFF_MAX) if c.has(k) else None)
+           for k in ("Cmalpha", "CLalpha", "CD")}
     if opt["CD"] is not None and opt["CD"] <= 0:
         raise c.error("CD", f"must be > 0, got {opt['CD']!r}")
+    if opt["CD"] is not None and not CD_RANGE[0] <= opt["CD"] <= CD_RANGE[1]:
+        raise c.error("CD", f"must be within [{CD_RANGE[0]:g}, {CD_RANGE[1]:g}]")
     r = top.table("release", required=False) or Table({}, source, "release")
     r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg"})
     name, params = _effect(top.table("effect", required=False))
     return DropDescription(
         id=drop_id(d), model=m, roll_rps=roll, seed=seed,
-        nominal_roll_rps=d.number("nominal_roll_rps", roll),
-        Cdyn=c.number("Cdyn"), **opt,
+        nominal_roll_rps=d.number("nominal_roll_rps", roll, lo=-ROLL_RPS_MAX, hi=ROLL_RPS_MAX),
+        Cdyn=c.number("Cdyn", lo=-COEFF_MAX, hi=COEFF_MAX), **opt,
         alpha0_deg=r.number("alpha0_deg", 4.0, lo=0.0, hi=89.0),
         phase0_deg=r.number("phase0_deg", 0.0), roll0_deg=r.number("roll0_deg", 0.0),
         effect=name, effect_params=params, film=_film(top.table("film", required=False)),

@@ -398,6 +398,7 @@ def render_drop(plan: DropPlan, out: str | Path, workers: int = 1, chunk: int = 
               f"({done / max(el, 1e-9):.1f} frames/s)", end="" if tty else "\n",
               file=sys.stderr, flush=True)
 
+    workers = max(1, min(workers, len(tasks), os.cpu_count() or 1))  # no idle processes
     if workers <= 1 or len(tasks) <= 1:
         _init_worker(plan, str(out), pool_worker=False)
         for t in tasks:

@@ -137,11 +137,30 @@ def _fit_numbered(k, n, cents, j, kr, period, pulse):
         x0 = [tm0 + dt, f, 0.0, 1.0, min(e0, pulse)]
         lo = [tm0 - 0.5 / f, f * 0.995, -0.5, 0.1, 1e-6]
         hi = [tm0 + 0.5 / f, f * 1.005, 0.5, 3.0, max(e0, pulse)]
-        r = least_squares(lambda x: model(x) - n, x0, bounds=(lo, hi), loss="soft_l1",
-                          f_scale=0.05, x_scale=[1e-4, 1e-3, 0.01, 0.01, 1e-4])
+        x0[4] = min(max(x0[4], lo[4]), hi[4])
+        try:
+            r = least_squares(lambda x: model(x) - n, x0, bounds=(lo, hi), loss="soft_l1",
+                              f_scale=0.05, x_scale=[1e-4, 1e-3, 0.01, 0.01, 1e-4])
+        except ValueError:  # marks beyond what the model can fit: no clock from them
+            continue
+        if not np.isfinite(r.cost):
+            continue
         if best is None or r.cost < best.cost:
             best = r
-    return best, km
+    return (best, km) if best is not None else None
+
+
+MIN_EXPLAINED = 0.5  # share of the box's variance the fitted pulse train must explain
+
+
+def _explains(resid: np.ndarray, n: np.ndarray) -> bool:
+    """Whether the fitted pulse train explains the box's levels: a lamp's pulses leave
+    residuals far below the levels' spread (R^2 near 1); a box of noise, whose "lit runs"
+    fall anywhere, leaves most of it (R^2 near 0). A non-finite fit explains nothing."""
+    var = float(np.var(n))
+    if not (np.all(np.isfinite(resid)) and np.isfinite(var) and var > 0):
+        return False
+    return float(np.mean(np.square(resid))) <= (1.0 - MIN_EXPLAINED) * var
 
 
 def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal_fps: float,
@@ -177,6 +196,8 @@ def fit_clock(k: np.ndarray, box: np.ndarray, release_level: np.ndarray, nominal
     if best is None:
         return None
     res, km = best
+    if not _explains(res.fun, n):
+        return None  # lit runs, but not the lamp's regular pulses: pure noise, no lamp
     J = res.jac
     dof = max(len(n) - 5, 1)
     s2 = 2 * res.cost / dof

@@ -24,6 +24,7 @@ from annulus.footage.frames import Frame, FrameSource
 from annulus.geometry.camera import Camera
 from annulus.track import marks
 from annulus.track.clock import Clock, fit_clock
+from annulus.track.consistency import model_notes, numbering_notes
 from annulus.track.geometry import flight_path_angles, frame_attitude
 from annulus.world.registry import CameraSpec, Model
 
@@ -299,7 +300,8 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock |
                           spec.intrinsics.nominal_fps, spec.marks.timing_period_s,
                           spec.marks.timing_pulse_s)
     if clock is None:
-        notes.append("no timing-lamp pulses: frame times from the nominal rate, t = 0 unknown")
+        notes.append("no timing lamp found (no regular pulses in the timing box): frame times "
+                     "from the nominal rate, t = 0 unknown")
         t = (frames - frames[0]) / spec.intrinsics.nominal_fps
     else:
         t = clock.t(frames)
@@ -345,13 +347,16 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack
     `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
     the plane through the drop line, body axis taken as straight down)."""
     raw, clock, notes = timeline(raw, spec)
+    notes += numbering_notes(raw.frame.to_numpy(), raw.t_s.to_numpy(), model,
+                             spec.intrinsics.nominal_fps, clock is not None)
     if spec.kind == "side":
         table = _side_geometry(raw, spec, model)
         if "weave_dy_px" in table and not np.isfinite(table.weave_dy_px).any() and \
                 table.status.isin(["ok", "partial"]).any():
             notes.append("gate weave not measured (no reference frame): positions uncorrected")
         return ClipTrack(table, clock, spec, tuple(notes))
-    return ClipTrack(_top_geometry(raw, spec, model), clock, spec, tuple(notes))
+    table = _top_geometry(raw, spec, model)
+    return ClipTrack(table, clock, spec, tuple(notes + model_notes(table, spec, model)))
 
 
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,

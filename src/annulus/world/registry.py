@@ -100,6 +100,9 @@ _MODEL_FIELDS = {
 }
 
 
+_MODEL_MAX = {"weight_lb": 1.0e4, "CD": 10.0}
+
+
 def model_from_table(t: Table, model_id: str) -> Model:
     """Build a Model from a TOML table (package data or a manifest's inline [model])."""
     t.unknown(set(_MODEL_FIELDS) | {"id", "d_in"})
@@ -107,11 +110,12 @@ def model_from_table(t: Table, model_id: str) -> Model:
     for k, kind in _MODEL_FIELDS.items():
         if kind == "s":
             kw[k] = t.string(k, default="")
-        elif kind == "p":
-            kw[k] = t.number(k, positive=True)
+        elif kind == "p":  # physical: a model of inches, pounds and slug ft^2
+            kw[k] = t.number(k, positive=True, hi=_MODEL_MAX.get(k, 1.0e3))
         else:
-            kw[k] = t.number(k, default=0.0 if k == "edge_radius_in" else None)
-    kw["d_in"] = t.number("d_in", default=14.0, positive=True)
+            kw[k] = t.number(k, default=0.0 if k == "edge_radius_in" else None,
+                             lo=-1.0e3, hi=1.0e3)
+    kw["d_in"] = t.number("d_in", default=14.0, positive=True, hi=1.0e3)
     m = Model(**kw)
     if not 0 < m.light_depth_in < m.nose_to_base_in:
         raise t.error("light_depth_in", "must lie between the base plane and the nose")
