@@ -31,31 +31,13 @@ from pathlib import Path
 import annulus.track.run as track_run
 from annulus.cache.store import StageCache, clip_digest, code_digest, key_of
 from annulus.errors import InputError
+from annulus.footage.manifest import check_profiles
 
 BASE = ("__init__.py", "errors.py", "cache")
 TRACK_CODE = (*BASE, "track", "geometry", "footage", "world", "physics")
 FUSE_CODE = (*TRACK_CODE, "fuse")
 FIT_CODE = (*BASE, "match", "physics", "world")
 DIAG_CODE = (*FIT_CODE, "diagnose", "fuse")
-def check_profiles(m) -> None:
-    """Two clip folders of one camera profile would write one track over the other (tracks
-    are kept per profile): an error naming both, before anything is tracked."""
-    from annulus.footage.sidecar import read_sidecar
-
-    seen: dict[str, str] = {}
-    for rel, folder in m.clip_dirs().items():
-        try:
-            profile = read_sidecar(folder).profile if folder.is_dir() else None
-        except InputError:
-            continue   # `fuse` notes it
-        if profile is None:
-            continue
-        if profile in seen:
-            raise InputError(f"clips {seen[profile]!r} and {rel!r} are both camera {profile!r}"
-                             " (one track would overwrite the other)", m.path, "clips")
-        seen[profile] = rel
-
-
 _STARTED: set[int] = set()  # worker counts whose pool this process started for tracking
 
 

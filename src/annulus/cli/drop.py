@@ -32,7 +32,7 @@ from annulus.cli.common import cap_workers, guarded
 from annulus.diagnose.residuals import body_lines_hz
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
-from annulus.footage.safe_io import check_drop_outputs, input_path
+from annulus.footage.safe_io import check_drop_outputs, file_status, input_path
 
 
 class _Parser(argparse.ArgumentParser):
@@ -229,13 +229,15 @@ def main(argv: list[str] | None = None) -> int:
     a.workers = cap_workers(a.workers)
     out = input_path(a.out, "--out")
     cache_dir = None if a.no_cache else out / ".cache"
-    from annulus.footage.manifest import read_manifest
+    from annulus.footage.manifest import check_profiles, read_manifest
 
     ids: dict[str, Path] = {}
     for mf in map(Path, a.manifests):
-        if not mf.is_file():
+        if file_status(mf) is None:  # (a FIFO or a device: load_toml says so, never opens it)
             raise InputError("manifest not found", mf)
-        mid = read_manifest(mf, check_clips=False).id
+        man = read_manifest(mf, check_clips=False)
+        check_profiles(man)  # before any work: two clips of one camera would collide
+        mid = man.id
         if mid in ids and len(a.manifests) > 1:
             raise InputError(f"drop id {mid!r} also in {ids[mid]}", mf, field="drop.id")
         ids[mid] = mf

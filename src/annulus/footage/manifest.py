@@ -122,6 +122,25 @@ def read_manifest(path: str | Path, check_clips: bool = True) -> Manifest:
         density_slug_ft3=rho, top=top, side=side, path=path, inline_model=inline)
 
 
+def check_profiles(m: Manifest) -> None:
+    """Two clip folders of one camera profile would write one track over the other (tracks
+    are kept per profile): an error naming both, before anything is tracked."""
+    from annulus.footage.sidecar import read_sidecar
+
+    seen: dict[str, str] = {}
+    for rel, folder in m.clip_dirs().items():
+        try:
+            profile = read_sidecar(folder).profile if folder.is_dir() else None
+        except InputError:
+            continue   # `fuse` notes it
+        if profile is None:
+            continue
+        if profile in seen:
+            raise InputError(f"clips {seen[profile]!r} and {rel!r} are both camera {profile!r}"
+                             " (one track would overwrite the other)", m.path, "clips")
+        seen[profile] = rel
+
+
 def manifest_dict(m: Manifest) -> dict:
     drop: dict = {"id": m.id}
     if m.inline_model:

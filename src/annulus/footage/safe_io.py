@@ -193,6 +193,17 @@ def decode_image(path: str | Path, shape: tuple[int, int] | None) -> np.ndarray 
 
 # ------------------------------------------------------------------ outputs
 
+def _resolved(paths: Iterable[str | Path]) -> set[Path]:
+    """The paths resolved; one that cannot be (a loop) cannot be written either: left out."""
+    out = set()
+    for p in paths:
+        try:
+            out.add(safe_resolve(p))
+        except InputError:
+            pass
+    return out
+
+
 def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str | Path],
                   input_dirs: Iterable[str | Path] = ()) -> None:
     """Each output (keyed by the option or field that names it) must not be an input file
@@ -201,8 +212,7 @@ def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str
     followed; a loop is an error)."""
     from annulus.footage.frames import FRAME_RE, VIDEO_EXT
 
-    ins = {safe_resolve(p) for p in inputs}
-    dirs = {safe_resolve(d) for d in input_dirs}
+    ins, dirs = _resolved(inputs), _resolved(input_dirs)
     seen: dict[Path, str] = {}
     for field, p in outputs.items():
         if p is None or str(p) in ("-", "/dev/null", "/dev/stdout", "/dev/stderr"):
