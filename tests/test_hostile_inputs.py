@@ -808,3 +808,65 @@ def test_sigterm_during_tracking_leaves_no_process(tmp_path):
     alive = [k for k in kids if Path(f"/proc/{k}").exists()
              and "zombie" not in Path(f"/proc/{k}/status").read_text().lower()]
     assert not alive, alive
+
+
+# ------------------------------------------------------------------ silently wrong, on footage
+# A few rendered frames (test_bad_inputs' release segment and a short data stretch at 4 s).
+
+@pytest.fixture(scope="module")
+def good_clip(tmp_path_factory):
+    from test_bad_inputs import _render
+
+    return _render(tmp_path_factory.mktemp("hostile") / "good", (4.0, 4.06)) / "clips" / CAM
+
+
+def _notes(clip: Path, tmp: Path, capsys, *extra: str) -> tuple[pd.DataFrame, list[str]]:
+    out = tmp / "t.csv"
+    rc = track_main([str(clip), "--out", str(out), *(extra or ("--model", "model3"))])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "Traceback" not in err
+    return pd.read_csv(out), [ln for ln in err.splitlines() if ": note: " in ln]
+
+
+def _renumber_data(clip: Path, tmp: Path, by: int) -> Path:
+    c = tmp / "clip"
+    shutil.copytree(clip, c)
+    fr = sorted(int(p.stem[6:]) for p in c.glob("frame_*.png"))
+    cut = int(np.argmax(np.diff(fr))) + 1
+    for k in reversed(fr[cut:]):
+        (c / f"frame_{k:06d}.png").rename(c / f"frame_{k + by:06d}.png")
+    return c
+
+
+@pytest.mark.slow
+def test_right_model_and_numbering_give_no_note(good_clip, tmp_path, capsys):
+    t, notes = _notes(good_clip, tmp_path, capsys)
+    assert (t.status == "ok").sum() >= 5
+    assert not notes, notes
+
+
+@pytest.mark.slow
+def test_gap_of_thousands_in_frame_numbers_is_noted(good_clip, tmp_path, capsys):
+    c = _renumber_data(good_clip, tmp_path, 5000)
+    before = _snapshot(c)
+    _, notes = _notes(c, tmp_path, capsys)
+    assert any("stamped after" in n and "frame numbering" in n for n in notes), notes
+    assert _snapshot(c) == before
+
+
+@pytest.mark.slow
+def test_times_shifted_by_a_renumbering_are_noted(good_clip, tmp_path, capsys):
+    """Data frames renumbered 60 later (0.6 s at 100 fps): the base is then higher than the
+    model has fallen at the times stamped, and the note says so."""
+    _, notes = _notes(_renumber_data(good_clip, tmp_path, 60), tmp_path, capsys)
+    assert any("where model3 would have fallen to" in n for n in notes), notes
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("other", ["cone45", "cone70"])
+def test_model_that_disagrees_with_the_footage_is_noted(good_clip, tmp_path, capsys, other):
+    """The footage is model3's (light 3 in deep); told it is cone45 (5 in) or cone70 (2 in)
+    the light's tilt and the ellipses' disagree, and a note names the light depth."""
+    _, notes = _notes(good_clip, tmp_path, capsys, "--model", other)
+    assert any(f"{other}'s light depth" in n for n in notes), notes
