@@ -26,7 +26,10 @@ from annulus.synth.description import description_from_dict
 from annulus.world.fields import load_toml
 from annulus.world.registry import camera_profile
 
-SETTINGS = settings(max_examples=80, deadline=None, derandomize=True,
+# 80 examples in CI; the profile's count under a deep run (tests/conftest.py)
+_DEEP = settings.default.max_examples >= 1000
+SETTINGS = settings(max_examples=settings.default.max_examples if _DEEP else 80,
+                    deadline=None, derandomize=not _DEEP,
                     suppress_health_check=[HealthCheck.too_slow])
 
 # ------------------------------------------------------------------ TOML values
