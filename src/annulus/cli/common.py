@@ -40,6 +40,13 @@ def _on_sigterm():
     return signal.signal(signal.SIGTERM, _raise_terminated)
 
 
+def _end_pools() -> None:
+    """The reader pool's workers ended at once (not left to finish their frames)."""
+    run = sys.modules.get("annulus.track.run")
+    if run is not None:
+        run.end_pools()
+
+
 def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
     def wrap(fn: Callable[..., int]) -> Callable[..., int]:
         @functools.wraps(fn)
@@ -53,9 +60,11 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
                 print(f"{prog}: error: {_one_line(str(e))}", file=sys.stderr)
                 return e.exit_code
             except Terminated:
+                _end_pools()
                 print(f"{prog}: terminated", file=sys.stderr)
                 return 128 + signal.SIGTERM
             except KeyboardInterrupt:
+                _end_pools()
                 print(f"{prog}: interrupted", file=sys.stderr)
                 return 130
             except RecursionError:

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from annulus.errors import InputError
-from annulus.footage.safe_io import decode_image, input_path
+from annulus.footage.safe_io import MAX_IMAGE_PIXELS, decode_image, input_path
 
 FRAME_RE = re.compile(r"^frame_([0-9]+)\.(png|tif|tiff)$", re.IGNORECASE | re.ASCII)
 VIDEO_EXT = {".avi", ".mkv", ".mov", ".mp4", ".nut"}
@@ -68,6 +68,11 @@ class FrameSource:
                 try:
                     ok = cap.isOpened()
                     n = cap.get(cv2.CAP_PROP_FRAME_COUNT) if ok else 0.0
+                    w, h = (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)
+                            ) if ok else (0.0, 0.0)
+                    if not w * h <= MAX_IMAGE_PIXELS:  # the header before a frame is decoded
+                        raise InputError(f"video frames of {w:.0f}x{h:.0f}: too large for a "
+                                         "scan", self.path)
                     ok = ok and cap.read()[0]
                 finally:
                     cap.release()

@@ -245,6 +245,13 @@ def end_pool(pool: ProcessPoolExecutor) -> None:
         p.join(5)
 
 
+def end_pools() -> None:
+    """Every pool of this process ended now (an interrupted command: ^C, SIGTERM)."""
+    for pool in list(_POOL.values()):
+        end_pool(pool)
+    _POOL.clear()
+
+
 @atexit.register
 def _close_pool() -> None:
     for pool in _POOL.values():
