@@ -242,6 +242,16 @@ def manifest_inline_model_weight_1e300(tmp):
 
 
 @case
+def manifest_inline_model_inertia_1e_300(tmp):
+    inline = ('model = { shape = "x", half_angle_deg = 60.0, weight_lb = 4.4, '
+              "I_slug_ft2 = 1e-300, Ix_slug_ft2 = 0.02, cg_over_d_from_nose = 0.2, "
+              "nose_to_base_in = 3.8, light_depth_in = 3.0, CD = 0.9, CLalpha = -0.6, "
+              "Cmalpha = -0.13 }")
+    fn, argv, m, out = _drop_with(tmp, _edit(MANIFEST, 'model = "model3"', inline))
+    return fn, argv, [str(m), "model.I_slug_ft2", "must be >="], [out]
+
+
+@case
 def sim_roll_rate_1e6(tmp):
     return sim_main, ["--model", "model3", "--roll-rps", "1e6", "--cdyn", "-0.1"], [
         "--roll-rps", "must be within [-100, 100]"], []
@@ -512,6 +522,16 @@ def drop_out_is_the_manifest(tmp):
 
 
 @case
+def drop_manifest_named_like_an_output(tmp):
+    """A manifest named fused.csv in the output folder would be written over."""
+    fn, _argv, _m, _ = _drop_with(tmp, MANIFEST)
+    m = tmp / "drop" / "fused.csv"
+    (tmp / "drop" / "manifest.toml").rename(m)
+    return fn, [str(m), "--out", str(tmp / "drop")], ["--out", "fused.csv",
+                                                       "an output may take"], []
+
+
+@case
 def synth_out_over_its_description(tmp):
     out = tmp / "o"
     out.mkdir()
@@ -568,7 +588,7 @@ def arabic_indic_digits_are_not_frame_numbers(tmp):
     c = _clip(tmp, _sidecar(), frames=0)
     cv2.imwrite(str(tmp / "x.png"), np.full((H, W), 60, np.uint8))
     for name in ("frame_\u0660\u0660\u0661.png", "frame_\uff11\uff12.png",
-                 "frame_\u0967\u0968.tif"):
+                 "frame_\u0967\u0968.tif", "frame_000001.png\n", " frame_000002.png"):
         shutil.copy(tmp / "x.png", c / name)
     return (*_track(c), [str(c), "no frames"], [])
 

@@ -37,6 +37,8 @@ def _on_sigterm():
         return None
     if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
         return None
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_DFL:  # a closed terminal: the same
+        signal.signal(signal.SIGHUP, _raise_terminated)
     return signal.signal(signal.SIGTERM, _raise_terminated)
 
 
@@ -82,6 +84,8 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
             finally:
                 if old is not None:
                     signal.signal(signal.SIGTERM, old)
+                    if signal.getsignal(signal.SIGHUP) is _raise_terminated:
+                        signal.signal(signal.SIGHUP, signal.SIG_DFL)
         return main
     return wrap
 

@@ -18,7 +18,8 @@ import numpy as np
 from annulus.errors import InputError
 from annulus.footage.safe_io import MAX_IMAGE_PIXELS, decode_image, input_path
 
-FRAME_RE = re.compile(r"^frame_([0-9]+)\.(png|tif|tiff)$", re.IGNORECASE | re.ASCII)
+# ASCII digits only (not "frame_١٢.png"), the whole name (not one ending in a newline)
+FRAME_RE = re.compile(r"frame_([0-9]+)\.(png|tif|tiff)\Z", re.IGNORECASE | re.ASCII)
 VIDEO_EXT = {".avi", ".mkv", ".mov", ".mp4", ".nut"}
 
 

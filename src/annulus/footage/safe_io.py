@@ -24,7 +24,7 @@ import numpy as np
 from annulus.errors import InputError
 
 MAX_TOML_BYTES = 4 << 20        # a sidecar, manifest or description is a few kB
-MAX_IMAGE_BYTES = 512 << 20     # a 16-bit 4k scan is 32 MB uncompressed
+MAX_IMAGE_BYTES = 128 << 20     # a 16-bit 4k x 4k scan is 32 MB uncompressed
 MAX_IMAGE_PIXELS = 64 << 20     # 8k x 8k: far beyond any scan of this project
 
 
@@ -251,6 +251,13 @@ def check_drop_outputs(out: str | Path, manifests: Iterable[str | Path]) -> None
         if r == mr or mr in r.parents:
             raise InputError(f"{shown(out)} is the manifest {shown(mf)} or under it",
                              field="--out")
+        # every output is named *.csv, *.json, *.md, *.png, *.rrd or under tracks/, .cache/:
+        # a manifest in the output folder is safe only as a *.toml outside those
+        if r in mr.parents and (mr.suffix.lower() != ".toml" or any(
+                q in (r / "tracks", r / ".cache") or q.parent == r / ".cache"
+                for q in mr.parents)):
+            raise InputError(f"the manifest {shown(mf)} is in the output folder under a name "
+                             "an output may take", field="--out")
         m = read_manifest(mf, check_clips=False)
         for rel, folder in m.clip_dirs().items():
             f = safe_resolve(folder)

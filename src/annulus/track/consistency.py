@@ -62,15 +62,17 @@ def numbering_notes(frames: np.ndarray, t: np.ndarray, model: Model, fps: float,
     return notes
 
 
-def model_notes(table: pd.DataFrame, spec: CameraSpec, model: Model) -> list[str]:
-    """Notes where the top camera's measurements disagree with `model`."""
+def model_notes(table: pd.DataFrame, spec: CameraSpec, model: Model, timed: bool = True
+                ) -> list[str]:
+    """Notes where the top camera's measurements disagree with `model`. `timed`: the times
+    are since release (a clock and the release lamp); else the fall is not compared."""
     if spec.kind != "top" or "base_z_ft" not in table:
         return []
     notes = []
     ok = table[table.status.isin(["ok", "partial"])]
     z = ok.base_z_ft.to_numpy(float)
     t = ok.t_s.to_numpy(float)
-    use = np.isfinite(z) & np.isfinite(t) & (t > 0.5)
+    use = np.isfinite(z) & np.isfinite(t) & (t > 0.5) & timed
     if use.sum() >= MIN_FRAMES:
         fall = fall_ft(model, t[use])
         off = float(np.median(z[use] - (WORLD.release_point_ft[2] - fall)))

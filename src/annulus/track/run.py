@@ -363,7 +363,8 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack
             notes.append("gate weave not measured (no reference frame): positions uncorrected")
         return ClipTrack(table, clock, spec, tuple(notes))
     table = _top_geometry(raw, spec, model)
-    return ClipTrack(table, clock, spec, tuple(notes + model_notes(table, spec, model)))
+    timed = clock is not None and math.isfinite(clock.release_lamp_t_s)
+    return ClipTrack(table, clock, spec, tuple(notes + model_notes(table, spec, model, timed)))
 
 
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,

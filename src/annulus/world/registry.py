@@ -111,7 +111,7 @@ def model_from_table(t: Table, model_id: str) -> Model:
         if kind == "s":
             kw[k] = t.string(k, default="")
         elif kind == "p":  # physical: a model of inches, pounds and slug ft^2
-            kw[k] = t.number(k, positive=True, hi=_MODEL_MAX.get(k, 1.0e3))
+            kw[k] = t.number(k, positive=True, lo=1.0e-6, hi=_MODEL_MAX.get(k, 1.0e3))
         else:
             kw[k] = t.number(k, default=0.0 if k == "edge_radius_in" else None,
                              lo=-1.0e3, hi=1.0e3)
