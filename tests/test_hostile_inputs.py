@@ -890,3 +890,25 @@ def test_model_that_disagrees_with_the_footage_is_noted(good_clip, tmp_path, cap
     the light's tilt and the ellipses' disagree, and a note names the light depth."""
     _, notes = _notes(good_clip, tmp_path, capsys, "--model", other)
     assert any(f"{other}'s light depth" in n for n in notes), notes
+
+
+def test_clip_digest_of_a_folder_not_utf8(tmp_path):
+    """The stage cache hashes a clip whose folder and files are not UTF-8 (and passes over a
+    FIFO in it), and the digest of a UTF-8 clip is what it was (the same bytes hashed)."""
+    from annulus.cache.store import clip_digest
+
+    c = tmp_path / BAD
+    _flat_clip(c, n=1)
+    (c / os.fsdecode(b"notes\xff.txt")).write_bytes(b"x")
+    os.mkfifo(c / "frame_000009.png")
+    d1 = clip_digest(c, memo_dir=tmp_path / "memo")
+    assert d1 == clip_digest(c, memo_dir=tmp_path / "memo") == clip_digest(c)
+    u = tmp_path / "utf8"
+    _flat_clip(u, n=1)
+    import hashlib
+
+    from annulus.cache.store import _hash_file
+    h = hashlib.sha256()
+    for f in sorted(p for p in u.iterdir() if p.is_file()):
+        h.update(f"{f.name}\0{_hash_file(f)}\n".encode())
+    assert clip_digest(u) == h.hexdigest()

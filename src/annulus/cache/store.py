@@ -35,6 +35,7 @@ from typing import Any
 import annulus
 from annulus.cache import codec
 from annulus.footage.atomic import write_text
+from annulus.footage.safe_io import shown
 
 FORMAT = 1
 RACY_S = 2.0
@@ -87,7 +88,8 @@ def clip_digest(folder: str | Path, memo_dir: Path | None = None) -> str:
     stats = [[f.name, st.st_size, st.st_mtime_ns] for f in files for st in [f.stat()]]
     memo = None
     if memo_dir is not None:
-        memo = memo_dir / (hashlib.sha256(str(folder.resolve()).encode()).hexdigest() + ".json")
+        # os.fsencode: a folder or file name need not be UTF-8
+        memo = memo_dir / (hashlib.sha256(os.fsencode(folder.resolve())).hexdigest() + ".json")
         try:
             m = json.loads(memo.read_text())
             newest = max((s[2] for s in stats), default=0)
@@ -99,11 +101,11 @@ def clip_digest(folder: str | Path, memo_dir: Path | None = None) -> str:
     started = time.time_ns()
     h = hashlib.sha256()
     for f in files:
-        h.update(f"{f.name}\0{_hash_file(f)}\n".encode())
+        h.update(os.fsencode(f.name) + f"\0{_hash_file(f)}\n".encode())
     digest = h.hexdigest()
     if memo is not None:
         try:
-            write_text(memo, json.dumps({"format": FORMAT, "folder": str(folder.resolve()),
+            write_text(memo, json.dumps({"format": FORMAT, "folder": shown(folder.resolve()),
                                          "digest": digest, "hashed_at_ns": started,
                                          "files": stats}) + "\n")
         except OSError:
