@@ -327,6 +327,13 @@ def sidecar_distortion_folding_the_picture(tmp):
 
 
 @case
+def sidecar_timing_box_over_the_picture(tmp):
+    c = _clip(tmp, _sidecar(**{"marks.timing_lamp_box_px": [400, 300, 420, 320]}))
+    return (*_track(c), [str(c / "camera.toml"), "marks.timing_lamp_box_px",
+                         "overlap the picture"], [])
+
+
+@case
 def sidecar_pulse_of_a_nanosecond(tmp):
     c = _clip(tmp, _sidecar(**{"marks.timing_pulse_s": 1e-9}))
     return (*_track(c), [str(c / "camera.toml"), "marks.timing_pulse_s", "must be >="], [])

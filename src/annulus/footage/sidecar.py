@@ -100,6 +100,11 @@ def _marks(t: Table | None, base: Marks, intr: Intrinsics, path: str | Path) -> 
     x0, y0, x1, y1 = (int(b) for b in box)
     if not (0 <= x0 < x1 <= intr.width_px and 0 <= y0 < y1 <= intr.height_px):
         raise t.error("timing_lamp_box_px", "must be x0 < x1, y0 < y1 inside the frame")
+    c0, c1 = intr.picture_columns
+    if not (x1 <= c0 or x0 >= c1):  # WORLD.md: the mark is in the film's margin
+        raise t.error("timing_lamp_box_px", f"columns {x0}-{x1} overlap the picture "
+                                            f"(picture_columns {c0}-{c1}): the timing mark is "
+                                            "in the film's margin")
     marks = Marks(release_lamp_ft=t.vector("release_lamp_ft", 3, base.release_lamp_ft,
                                            bound=MAX_FT),
                   timing_lamp_box_px=(x0, y0, x1, y1),
