@@ -462,6 +462,16 @@ def out_as_a_new_frame_name(tmp):
 
 
 @case
+def out_over_a_frame_of_another_clip(tmp):
+    c = _clip(tmp, _sidecar(), frames=2)
+    other = tmp / "drop" / "clips" / "milliken10"
+    other.mkdir()
+    cv2.imwrite(str(other / "frame_000005.png"), np.zeros((8, 8), np.uint8))
+    out = other / "frame_000006.png"
+    return (*_track(c, "--out", str(out)), ["--out", "read as footage"], [out])
+
+
+@case
 def out_over_the_sidecar(tmp):
     c = _clip(tmp, _sidecar())
     return (*_track(c, "--out", str(c / "camera.toml")), ["--out", "camera.toml", "input"], [])

@@ -204,6 +204,18 @@ def _resolved(paths: Iterable[str | Path]) -> set[Path]:
     return out
 
 
+def _is_clip_folder(folder: Path) -> bool:
+    """Whether a folder holds a clip (a sidecar or a frame): any clip, not only this
+    command's, since a later run would read what is written there as footage."""
+    from annulus.footage.frames import FRAME_RE
+
+    try:
+        return (folder / "camera.toml").exists() or any(
+            FRAME_RE.match(p.name) for p in folder.iterdir())
+    except OSError:
+        return False
+
+
 def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str | Path],
                   input_dirs: Iterable[str | Path] = ()) -> None:
     """Each output (keyed by the option or field that names it) must not be an input file
@@ -221,10 +233,11 @@ def check_outputs(outputs: Mapping[str, str | Path | None], inputs: Iterable[str
         if r in ins:
             raise InputError(f"{shown(p)} is an input of this command: it would be "
                              "overwritten", field=field)
-        if r.parent in dirs and (r.name == "camera.toml" or FRAME_RE.match(r.name)
-                                 or r.suffix.lower() in VIDEO_EXT):
-            raise InputError(f"{shown(p)} is inside the clip folder under an input's name: "
-                             "it would be read as footage", field=field)
+        footage_name = (r.name == "camera.toml" or FRAME_RE.match(r.name)
+                        or r.suffix.lower() in VIDEO_EXT)
+        if footage_name and (r.parent in dirs or _is_clip_folder(r.parent)):
+            raise InputError(f"{shown(p)} is in a clip folder under a footage name: it "
+                             "would be read as footage", field=field)
         if r in seen:
             raise InputError(f"{shown(p)} is also {seen[r]}: one output would be lost",
                              field=field)
