@@ -841,10 +841,20 @@ def test_sigterm_during_tracking_leaves_no_process(tmp_path):
     assert rc == 128 + signal.SIGTERM, err
     assert "Traceback" not in err and "annulus-track: terminated" in err
     assert not out.exists()
-    time.sleep(0.5)
-    alive = [k for k in kids if Path(f"/proc/{k}").exists()
-             and "zombie" not in Path(f"/proc/{k}/status").read_text().lower()]
-    assert not alive, alive
+    def alive():
+        out = []
+        for k in kids:
+            try:
+                if "zombie" not in Path(f"/proc/{k}/status").read_text().lower():
+                    out.append(k)
+            except OSError:
+                pass
+        return out
+
+    t1 = time.monotonic()
+    while alive() and time.monotonic() - t1 < 10:  # the resource tracker: its last clean-up
+        time.sleep(0.1)
+    assert not alive(), alive()
 
 
 # ------------------------------------------------------------------ silently wrong, on footage

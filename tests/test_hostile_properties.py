@@ -231,6 +231,7 @@ _effects = st.sampled_from([
 @example(1.3, 1e300, None, None, [], [])
 @example(1.3, -0.1, None, None, ["--effect", "periodic_forcing"], [("cm", 1e300)])
 @example(100.0, 1000.0, None, None, [], [])
+@example(0.0, 0.0, None, None, ["--effect", "roll_decay"], [("fraction", 1)])  # deep run
 def test_sim_on_any_numbers(roll, cdyn, cma, cla, effect, params):
     """annulus-sim with any numbers: a table of finite numbers (exit 0) or one line (2)."""
     argv = ["--model", "model3", f"--roll-rps={_num_text(roll)}", f"--cdyn={_num_text(cdyn)}"]

@@ -73,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.effect_param and a.effect == "none":
         raise InputError("--effect-param given without --effect")
     try:
-        sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
+        with computing(f"the effect {a.effect!r}", "--effect-param"):
+            sp = apply_effect(sp, a.effect, parse_effect_params(a.effect_param))
     except InputError as e:
         raise InputError(e.reason, field="--effect-param" if a.effect_param else "--effect") \
             from None
