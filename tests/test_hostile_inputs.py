@@ -939,3 +939,52 @@ def test_clip_digest_of_a_folder_not_utf8(tmp_path):
     for f in sorted(p for p in u.iterdir() if p.is_file()):
         h.update(f"{f.name}\0{_hash_file(f)}\n".encode())
     assert clip_digest(u) == h.hexdigest()
+
+
+def _top_table(n=8, t0=4.0, z=None, alpha=5.0, light=5.0):
+    from annulus.track.consistency import fall_ft
+    from annulus.world.registry import model
+
+    t = np.linspace(t0, t0 + 0.07, n)
+    if z is None:
+        z = 466.0 - fall_ft(model("model3"), t)
+    return pd.DataFrame({"status": ["ok"] * n, "t_s": t, "base_z_ft": z,
+                         "alpha_t_deg": alpha, "alpha_light_deg": light,
+                         "alpha_ellipse_deg": 5.0})
+
+
+def test_model_notes_on_tables():
+    """The checks of a track against its model, on made-up tables: none for a consistent
+    one; one each for a base too high, a light at the wrong depth, an absurd tilt; none for
+    the fall when the clip is not timed from release."""
+    from annulus.track.consistency import model_notes
+    from annulus.world.registry import camera_profile, model
+
+    spec, m = camera_profile(CAM), model("model3")
+    assert model_notes(_top_table(), spec, m) == []
+    high = _top_table()
+    high["base_z_ft"] += 60.0
+    assert any("above where model3" in n for n in model_notes(high, spec, m))
+    assert model_notes(high, spec, m, timed=False) == []
+    assert any("light depth" in n for n in model_notes(_top_table(light=8.0), spec, m))
+    assert any("beyond any drop" in n for n in model_notes(_top_table(alpha=89.0), spec, m))
+    assert model_notes(_top_table(n=3, alpha=89.0), spec, m) == []  # too few frames
+    assert model_notes(_top_table(), camera_profile("side356"), m) == []
+
+
+def test_numbering_notes():
+    from annulus.track.consistency import net_time_s, numbering_notes
+    from annulus.world.registry import model
+
+    m = model("model3")
+    assert 8.0 < net_time_s(m) < 9.0
+    rel = np.arange(0, 50)
+    data = np.arange(500, 560)
+    t = np.concatenate([rel, data]) / 100.0 - 0.25
+    assert numbering_notes(np.concatenate([rel, data]), t, m, 100.0, True) == []
+    late = np.concatenate([rel, data + 5000])
+    notes = numbering_notes(late, late / 100.0 - 0.25, m, 100.0, True)
+    assert any("stamped after" in n for n in notes)
+    three = np.concatenate([rel, data, data + 200])
+    assert any("jump 2 times" in n for n in numbering_notes(three, three / 100.0 - 0.25, m,
+                                                             100.0, True))

@@ -4,6 +4,7 @@ rather than silently wrong numbers.
 
 * Frame numbering: a scan holds two segments (release, data; WORLD.md), so more than one gap
   in the numbers, or frames stamped later than the model can still be falling, are noted.
+* A median tilt beyond any drop (45 deg): optics or a pose that cannot be the camera's.
 * The manifest's model against the footage: the base's measured height against the fall the
   model makes (its weight and drag; a wrong annulus size shows here too, through the range),
   and the light's tilt against the ellipses' (a wrong light depth scales the one and not the
@@ -22,6 +23,7 @@ from annulus.world.registry import G_FT_S2, WORLD, CameraSpec, Model
 MIN_FRAMES = 5
 LIGHT_RATIO = (0.8, 1.25)    # alpha_light / alpha_ellipse beyond this: light depth wrong
 FALL_TOL = (15.0, 0.10)      # ft, and share of the fall: base height off the model's fall
+MAX_TILT_DEG = 45.0          # a median tilt beyond this is no drop of WORLD.md's
 
 
 def fall_ft(model: Model, t: np.ndarray) -> np.ndarray:
@@ -81,6 +83,12 @@ def model_notes(table: pd.DataFrame, spec: CameraSpec, model: Model, timed: bool
             notes.append(f"the base is measured {abs(off):.0f} ft {'above' if off > 0 else 'below'}"
                          f" where {model.id} would have fallen to: the model (its weight, "
                          "drag or the annulus's size) may not be the one filmed")
+    a = ok.alpha_t_deg.to_numpy(float) if "alpha_t_deg" in ok else np.array([])
+    a = a[np.isfinite(a)]
+    if len(a) >= MIN_FRAMES and float(np.median(a)) > MAX_TILT_DEG:
+        notes.append(f"the measured tilt is {float(np.median(a)):.0f} deg (median of "
+                     f"{len(a)} frames), beyond any drop: check the camera's sidecar "
+                     "(optics, pose) and the model")
     if "alpha_light_deg" in ok:
         al = ok.alpha_light_deg.to_numpy(float)
         ae = ok.alpha_ellipse_deg.to_numpy(float)
