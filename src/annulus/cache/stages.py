@@ -30,7 +30,7 @@ from pathlib import Path
 
 import annulus.track.run as track_run
 from annulus.cache.store import StageCache, clip_digest, code_digest, key_of
-from annulus.errors import InputError
+from annulus.errors import InputError, computing
 from annulus.footage.manifest import check_profiles
 
 BASE = ("__init__.py", "errors.py", "cache")
@@ -251,8 +251,10 @@ class DropStages:
                 self.keys["fuse"] = key
                 self._fused[memo] = hit
                 return hit
-        fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3, paper_from_s,
-                         notes)
+        # the manifest's numbers beyond what the trajectory fit can take: one line naming it
+        with computing("fusing the tracks", "drop", manifest_path):
+            fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3,
+                             paper_from_s, notes)
         fd.used["missing"] = missing
         if key is not None:
             self.cache.put("fuse", key, fd, {"manifest": str(manifest_path)})
