@@ -928,6 +928,8 @@ def test_clip_digest_of_a_folder_not_utf8(tmp_path):
     _flat_clip(c, n=1)
     (c / os.fsdecode(b"notes\xff.txt")).write_bytes(b"x")
     os.mkfifo(c / "frame_000009.png")
+    with open(c / "huge.bin", "wb") as f:  # a sparse 64 GB file beside the frames: not read
+        f.truncate(64 << 30)
     d1 = clip_digest(c, memo_dir=tmp_path / "memo")
     assert d1 == clip_digest(c, memo_dir=tmp_path / "memo") == clip_digest(c)
     u = tmp_path / "utf8"
@@ -936,7 +938,8 @@ def test_clip_digest_of_a_folder_not_utf8(tmp_path):
 
     from annulus.cache.store import _hash_file
     h = hashlib.sha256()
-    for f in sorted(p for p in u.iterdir() if p.is_file()):
+    (u / "notes.txt").write_text("not footage: not hashed")
+    for f in sorted(p for p in u.iterdir() if p.is_file() and p.suffix != ".txt"):
         h.update(f"{f.name}\0{_hash_file(f)}\n".encode())
     assert clip_digest(u) == h.hexdigest()
 

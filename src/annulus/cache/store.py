@@ -67,8 +67,16 @@ def code_digest(parts: tuple[str, ...]) -> str:
 
 
 def _files(folder: Path) -> list[Path]:
-    return sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
-                  key=lambda p: p.name)
+    """The footage in a clip folder: frames, videos and the sidecar (what the tracker reads;
+    not notes or a stray huge file beside them), regular files only."""
+    from annulus.footage.frames import FRAME_RE, VIDEO_EXT
+
+    def footage(p: Path) -> bool:
+        return (p.name == "camera.toml" or FRAME_RE.match(p.name) is not None
+                or p.suffix.lower() in VIDEO_EXT)
+
+    return sorted((p for p in folder.iterdir() if not p.name.startswith(".") and footage(p)
+                   and p.is_file()), key=lambda p: p.name)
 
 
 def _hash_file(path: Path) -> str:
@@ -80,8 +88,8 @@ def _hash_file(path: Path) -> str:
 
 
 def clip_digest(folder: str | Path, memo_dir: Path | None = None) -> str:
-    """SHA-256 of a clip folder's content: every regular file not starting with '.' (the
-    frames, the sidecar camera.toml), by name and content. With memo_dir, the result is
+    """SHA-256 of a clip folder's content: its footage (`_files`: the frames, videos, the
+    sidecar camera.toml; regular files not starting with '.'), by name and content. With memo_dir, the result is
     remembered against the files' (name, size, mtime_ns) and reused while those match."""
     folder = Path(folder)
     files = _files(folder)
