@@ -991,3 +991,28 @@ def test_numbering_notes():
     three = np.concatenate([rel, data, data + 200])
     assert any("jump 2 times" in n for n in numbering_notes(three, three / 100.0 - 0.25, m,
                                                              100.0, True))
+
+
+def test_hostile_cache_entries_are_recomputed(tmp_path):
+    """A cache entry nested too deeply for the JSON parser, or a memo that is a FIFO, is not
+    usable: recomputed (never a hang or a traceback)."""
+    from annulus.cache.store import StageCache, clip_digest
+
+    cache = StageCache(tmp_path / ".cache")
+    cache.log = lambda *a: None
+    p = cache._path("fit", "k" * 64)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text("[" * 100_000 + "]" * 100_000)
+    assert cache.get("fit", "k" * 64) is None
+    c = tmp_path / "clip"
+    _flat_clip(c, n=1)
+    memo = tmp_path / "memo"
+    d0 = clip_digest(c)
+    memo.mkdir()
+    for f in memo.parent.glob("memo/*"):
+        f.unlink()
+    clip_digest(c, memo)
+    (m,) = memo.glob("*.json")
+    m.unlink()
+    os.mkfifo(m)
+    assert _run(lambda _: clip_digest(c, memo), None, timeout=10) == d0

@@ -34,8 +34,9 @@ from typing import Any
 
 import annulus
 from annulus.cache import codec
+from annulus.errors import InputError
 from annulus.footage.atomic import write_text
-from annulus.footage.safe_io import shown
+from annulus.footage.safe_io import read_input, shown
 
 FORMAT = 1
 RACY_S = 2.0
@@ -99,19 +100,19 @@ def clip_digest(folder: str | Path, memo_dir: Path | None = None) -> str:
         # os.fsencode: a folder or file name need not be UTF-8
         memo = memo_dir / (hashlib.sha256(os.fsencode(folder.resolve())).hexdigest() + ".json")
         try:
-            m = json.loads(memo.read_text())
+            m = json.loads(read_input(memo, 64 << 20, "cache memo"))  # never a FIFO
             newest = max((s[2] for s in stats), default=0)
             if (m.get("format") == FORMAT and m.get("files") == stats
                     and newest < m["hashed_at_ns"] - RACY_S * 1e9):
                 return m["digest"]
-        except (OSError, ValueError, KeyError, TypeError):
+        except (OSError, ValueError, KeyError, TypeError, RecursionError, InputError):
             pass
     started = time.time_ns()
     h = hashlib.sha256()
     for f in files:
         h.update(os.fsencode(f.name) + f"\0{_hash_file(f)}\n".encode())
     digest = h.hexdigest()
-    if memo is not None:
+    if memo is not None and (memo.is_file() or not os.path.lexists(memo)):  # not a FIFO
         try:
             write_text(memo, json.dumps({"format": FORMAT, "folder": shown(folder.resolve()),
                                          "digest": digest, "hashed_at_ns": started,
@@ -155,7 +156,8 @@ class StageCache:
             if doc.get("format") != FORMAT or doc.get("key") != key:
                 raise ValueError("format or key mismatch")
             value = codec.decode(doc["value"])
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, ImportError) as e:
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, ImportError,
+                RecursionError) as e:
             self.log(f"annulus-drop: cache entry {p} not usable ({e}); recomputing")
             self.misses.append((stage, key))
             return None
