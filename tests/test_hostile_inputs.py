@@ -1016,3 +1016,33 @@ def test_hostile_cache_entries_are_recomputed(tmp_path):
     m.unlink()
     os.mkfifo(m)
     assert _run(lambda _: clip_digest(c, memo), None, timeout=10) == d0
+
+
+def test_recording_is_complete_or_absent(tmp_path, capsys, monkeypatch):
+    """--rerun is written to a temporary file and renamed once flushed: a recorder that
+    fails leaves no recording and no temporary file, and says so in one line (exit 2);
+    one that works leaves the whole recording."""
+    import rerun as rr
+
+    c = tmp_path / "clip"
+    _flat_clip(c)
+    res = tmp_path / "res"
+    rrd = res / "t.rrd"
+    assert _run(track_main, [str(c), "--model", "model3", "--out", str(res / "t.csv"),
+                             "--rerun", str(rrd)]) == 0
+    capsys.readouterr()
+    good = rrd.read_bytes()
+    assert good and sorted(p.name for p in res.iterdir()) == ["t.csv", "t.rrd"]
+
+    def boom(self, *a, **k):
+        raise RuntimeError("Failed to write: No space left on device (os error 28)")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", boom)
+    rc = _run(track_main, [str(c), "--model", "model3", "--out", str(res / "u.csv"),
+                           "--rerun", str(rrd)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    _one_line_error(err, "annulus-track", str(rrd), "cannot write the recording",
+                    "No space left")
+    assert rrd.read_bytes() == good
+    assert not [p.name for p in res.iterdir() if p.name.endswith(".tmp")]

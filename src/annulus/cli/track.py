@@ -94,9 +94,6 @@ def main(argv: list[str] | None = None) -> int:
         write_text(a.out, buf.getvalue())
     else:
         sys.stdout.write(buf.getvalue())
-    # notes after the table is out: a failed write is then the one line on stderr
-    for n in res.notes:
-        print(f"annulus-track: note: {n}", file=sys.stderr)
     if a.rerun:
         from annulus.viz import recording as rec_mod
 
@@ -107,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
                               row if row["status"] in ("ok", "partial") else None)
         rec_mod.log_track_series(rec, res.table, spec.profile)
         rec.flush()
+    # notes after the outputs are out: a failed write is then the one line on stderr
+    for n in res.notes:
+        print(f"annulus-track: note: {n}", file=sys.stderr)
     if spec.kind == "side":
         from annulus.track.side import station
 

@@ -311,5 +311,43 @@ def log_replay(rec: rr.RecordingStream, model, fused: pd.DataFrame | None = None
 
 
 def save(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | None) -> None:
-    """Start writing the stream to path (call before logging, so nothing is buffered twice)."""
-    rec.save(str(path), default_blueprint=blueprint)
+    """Start writing the stream to path (call before logging, so nothing is buffered twice).
+
+    Complete or absent, as every output (docs/robustness.md): the stream goes to a temporary
+    file beside `path`, renamed over it when `rec.flush()` has written everything; a failed
+    run leaves no recording (and an earlier one whole). The recorder's errors are OSErrors
+    naming `path` (one line from the commands)."""
+    import errno
+    import os
+    import tempfile
+
+    path = Path(path)
+    if path.exists() and not path.is_file():  # /dev/null and the like: written directly
+        target, tmp = None, path
+    else:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        target, tmp = path, Path(name)
+
+    def failed(e: Exception) -> OSError:
+        if target is not None:
+            tmp.unlink(missing_ok=True)
+        why = str(e).splitlines()[0] if str(e) else type(e).__name__
+        return OSError(errno.EIO, f"cannot write the recording ({why})", str(path))
+
+    try:
+        rec.save(str(tmp), default_blueprint=blueprint)
+    except RuntimeError as e:
+        raise failed(e) from None
+    flush = rec.flush
+
+    def flush_then_rename(*a, **k):
+        try:
+            flush(*a, **k)
+            if target is not None and tmp.exists():
+                os.replace(tmp, target)
+        except (RuntimeError, OSError) as e:
+            raise failed(e) from None
+
+    rec.flush = flush_then_rename
