@@ -104,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                               row if row["status"] in ("ok", "partial") else None)
         rec_mod.log_track_series(rec, res.table, spec.profile)
         rec.flush()
+        rec.disconnect()  # the file closed, its footer written
     # notes after the outputs are out: a failed write is then the one line on stderr
     for n in res.notes:
         print(f"annulus-track: note: {n}", file=sys.stderr)

@@ -320,6 +320,7 @@ def save(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | N
     import errno
     import os
     import tempfile
+    import weakref
 
     path = Path(path)
     if path.exists() and not path.is_file():  # /dev/null and the like: written directly
@@ -340,11 +341,12 @@ def save(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | N
         rec.save(str(tmp), default_blueprint=blueprint)
     except RuntimeError as e:
         raise failed(e) from None
-    flush = rec.flush
+    ref = weakref.ref(rec)  # no cycle: the stream is closed (its footer written) when freed
 
     def flush_then_rename(*a, **k):
         try:
-            flush(*a, **k)
+            r = ref()
+            type(r).flush(r, *a, **k)
             if target is not None and tmp.exists():
                 os.replace(tmp, target)
         except (RuntimeError, OSError) as e:
