@@ -11,6 +11,7 @@ import contextlib
 import copy
 import io
 import math
+import os
 import string
 import tempfile
 from pathlib import Path
@@ -55,8 +56,9 @@ def _cli(fn, argv) -> tuple[int, str]:
     assert "Traceback" not in e, e
     assert rc in (0, 2), (rc, e)
     if rc == 2:
-        lines = [ln for ln in e.splitlines() if ln.startswith(f"{PROGS[fn]}: error: ")]
+        lines = [ln for ln in e.split("\n") if ln.startswith(f"{PROGS[fn]}: error: ")]
         assert len(lines) == 1 and e.endswith(lines[0] + "\n"), e
+        assert lines[0].isprintable(), lines[0]  # no control character in the line
     return rc, out.getvalue()
 
 
@@ -263,6 +265,8 @@ _words = st.one_of(
 @SETTINGS
 @given(st.sampled_from([track_main, drop_main, synth_main, sim_main]),
        st.lists(_words, max_size=6))
+@example(track_main, ["\x1e"])  # the deep run: a control character in a path
+@example(track_main, [os.fsdecode(b"clip\xff")])
 def test_any_command_line(fn, argv):
     """Any words on any command line: exit 0 or one error line, never a traceback (never
     a real run: no clip, manifest or description here is whole)."""

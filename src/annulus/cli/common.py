@@ -19,7 +19,10 @@ from annulus.errors import InputError
 
 
 def _one_line(text: str) -> str:
-    return text.replace("\r", " ").replace("\n", " ")
+    """One printable line: line breaks as spaces, other control characters (and the
+    undecodable bytes of a non-UTF-8 name) as escapes."""
+    text = text.replace("\r", " ").replace("\n", " ")
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class Terminated(KeyboardInterrupt):
