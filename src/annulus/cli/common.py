@@ -31,7 +31,7 @@ class Terminated(KeyboardInterrupt):
 
 
 def _raise_terminated(signum, frame):
-    raise Terminated()
+    raise Terminated(signum)
 
 
 def _on_sigterm():
@@ -64,10 +64,10 @@ def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
             except InputError as e:
                 print(f"{prog}: error: {_one_line(str(e))}", file=sys.stderr)
                 return e.exit_code
-            except Terminated:
+            except Terminated as e:
                 _end_pools()
                 print(f"{prog}: terminated", file=sys.stderr)
-                return 128 + signal.SIGTERM
+                return 128 + int(e.args[0] if e.args else signal.SIGTERM)
             except KeyboardInterrupt:
                 _end_pools()
                 print(f"{prog}: interrupted", file=sys.stderr)
