@@ -1046,3 +1046,26 @@ def test_recording_is_complete_or_absent(tmp_path, capsys, monkeypatch):
                     "No space left")
     assert rrd.read_bytes() == good
     assert not [p.name for p in res.iterdir() if p.name.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_termination_signals_unwind_the_command(sig, capsys):
+    """SIGTERM and SIGHUP are raised in the command as ^C is: its clean-up runs, one line,
+    exit 128 + the signal; the default handlers are back afterwards."""
+    from annulus.cli.common import guarded
+
+    cleaned = []
+
+    @guarded("annulus-x")
+    def main(argv):
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(5)
+            return 0
+        finally:
+            cleaned.append(True)
+
+    assert main([]) == 128 + sig
+    assert cleaned == [True]
+    assert capsys.readouterr().err == "annulus-x: terminated\n"
+    assert signal.getsignal(sig) is signal.SIG_DFL
