@@ -34,7 +34,9 @@ from typing import Any
 
 import annulus
 from annulus.cache import codec
+from annulus.errors import InputError
 from annulus.footage.atomic import write_text
+from annulus.footage.safe_io import read_input, shown
 
 FORMAT = 1
 RACY_S = 2.0
@@ -66,8 +68,16 @@ def code_digest(parts: tuple[str, ...]) -> str:
 
 
 def _files(folder: Path) -> list[Path]:
-    return sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
-                  key=lambda p: p.name)
+    """The footage in a clip folder: frames, videos and the sidecar (what the tracker reads;
+    not notes or a stray huge file beside them), regular files only."""
+    from annulus.footage.frames import FRAME_RE, VIDEO_EXT
+
+    def footage(p: Path) -> bool:
+        return (p.name == "camera.toml" or FRAME_RE.match(p.name) is not None
+                or p.suffix.lower() in VIDEO_EXT)
+
+    return sorted((p for p in folder.iterdir() if not p.name.startswith(".") and footage(p)
+                   and p.is_file()), key=lambda p: p.name)
 
 
 def _hash_file(path: Path) -> str:
@@ -79,31 +89,32 @@ def _hash_file(path: Path) -> str:
 
 
 def clip_digest(folder: str | Path, memo_dir: Path | None = None) -> str:
-    """SHA-256 of a clip folder's content: every regular file not starting with '.' (the
-    frames, the sidecar camera.toml), by name and content. With memo_dir, the result is
+    """SHA-256 of a clip folder's content: its footage (`_files`: the frames, videos, the
+    sidecar camera.toml; regular files not starting with '.'), by name and content. With memo_dir, the result is
     remembered against the files' (name, size, mtime_ns) and reused while those match."""
     folder = Path(folder)
     files = _files(folder)
     stats = [[f.name, st.st_size, st.st_mtime_ns] for f in files for st in [f.stat()]]
     memo = None
     if memo_dir is not None:
-        memo = memo_dir / (hashlib.sha256(str(folder.resolve()).encode()).hexdigest() + ".json")
+        # os.fsencode: a folder or file name need not be UTF-8
+        memo = memo_dir / (hashlib.sha256(os.fsencode(folder.resolve())).hexdigest() + ".json")
         try:
-            m = json.loads(memo.read_text())
+            m = json.loads(read_input(memo, 64 << 20, "cache memo"))  # never a FIFO
             newest = max((s[2] for s in stats), default=0)
             if (m.get("format") == FORMAT and m.get("files") == stats
                     and newest < m["hashed_at_ns"] - RACY_S * 1e9):
                 return m["digest"]
-        except (OSError, ValueError, KeyError, TypeError):
+        except (OSError, ValueError, KeyError, TypeError, RecursionError, InputError):
             pass
     started = time.time_ns()
     h = hashlib.sha256()
     for f in files:
-        h.update(f"{f.name}\0{_hash_file(f)}\n".encode())
+        h.update(os.fsencode(f.name) + f"\0{_hash_file(f)}\n".encode())
     digest = h.hexdigest()
-    if memo is not None:
+    if memo is not None and (memo.is_file() or not os.path.lexists(memo)):  # not a FIFO
         try:
-            write_text(memo, json.dumps({"format": FORMAT, "folder": str(folder.resolve()),
+            write_text(memo, json.dumps({"format": FORMAT, "folder": shown(folder.resolve()),
                                          "digest": digest, "hashed_at_ns": started,
                                          "files": stats}) + "\n")
         except OSError:
@@ -145,7 +156,8 @@ class StageCache:
             if doc.get("format") != FORMAT or doc.get("key") != key:
                 raise ValueError("format or key mismatch")
             value = codec.decode(doc["value"])
-        except (OSError, ValueError, KeyError, TypeError, AttributeError, ImportError) as e:
+        except (OSError, ValueError, KeyError, TypeError, AttributeError, ImportError,
+                RecursionError) as e:
             self.log(f"annulus-drop: cache entry {p} not usable ({e}); recomputing")
             self.misses.append((stage, key))
             return None

@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from annulus.cli.common import guarded, make_parser
+from annulus.cli.common import cap_workers, guarded, make_parser
 from annulus.errors import InputError
 from annulus.footage.atomic import write_text
+from annulus.footage.safe_io import check_drop_outputs, file_status, input_path
 
 
 def _json(obj) -> str:
@@ -177,20 +178,22 @@ def main(argv: list[str] | None = None) -> int:
                    help="run on this Dask scheduler (e.g. tcp://host:8786); none: local "
                         "processes")
     a = p.parse_args(argv)
-    if a.workers < 1:
-        raise InputError("must be >= 1", field="--workers")
-    out = Path(a.out)
+    a.workers = cap_workers(a.workers)
+    out = input_path(a.out, "--out")
     cache_dir = None if a.no_cache else out / ".cache"
-    from annulus.footage.manifest import read_manifest
+    from annulus.footage.manifest import check_profiles, read_manifest
 
     ids: dict[str, Path] = {}
     for mf in map(Path, a.manifests):
-        if not mf.is_file():
+        if file_status(mf) is None:  # (a FIFO or a device: load_toml says so, never opens it)
             raise InputError("manifest not found", mf)
-        mid = read_manifest(mf, check_clips=False).id
+        man = read_manifest(mf, check_clips=False)
+        check_profiles(man)  # before any work: two clips of one camera would collide
+        mid = man.id
         if mid in ids and len(a.manifests) > 1:
             raise InputError(f"drop id {mid!r} also in {ids[mid]}", mf, field="drop.id")
         ids[mid] = mf
+    check_drop_outputs(out, list(ids.values()))
     client = None if a.scheduler is None else _connect(a.scheduler)
     try:
         return _run(a, ids, out, cache_dir, client)

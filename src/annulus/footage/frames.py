@@ -16,8 +16,10 @@ import cv2
 import numpy as np
 
 from annulus.errors import InputError
+from annulus.footage.safe_io import MAX_IMAGE_PIXELS, decode_image, input_path
 
-FRAME_RE = re.compile(r"^frame_(\d+)\.(png|tif|tiff)$", re.IGNORECASE)
+# ASCII digits only (not "frame_١٢.png"), the whole name (not one ending in a newline)
+FRAME_RE = re.compile(r"frame_([0-9]+)\.(png|tif|tiff)\Z", re.IGNORECASE | re.ASCII)
 VIDEO_EXT = {".avi", ".mkv", ".mov", ".mp4", ".nut"}
 
 
@@ -72,12 +74,18 @@ class FrameSource:
         self.shape = None if shape is None else (int(shape[0]), int(shape[1]))
         self.video = self.path.is_file() and self.path.suffix.lower() in VIDEO_EXT
         if self.video:
+            input_path(self.path)  # OpenCV crashes on a name that is not UTF-8
             ok, n = False, 0.0
             try:
                 cap = cv2.VideoCapture(str(self.path))
                 try:
                     ok = cap.isOpened()
                     n = cap.get(cv2.CAP_PROP_FRAME_COUNT) if ok else 0.0
+                    w, h = (cap.get(cv2.CAP_PROP_FRAME_WIDTH), cap.get(cv2.CAP_PROP_FRAME_HEIGHT)
+                            ) if ok else (0.0, 0.0)
+                    if not w * h <= MAX_IMAGE_PIXELS:  # the header before a frame is decoded
+                        raise InputError(f"video frames of {w:.0f}x{h:.0f}: too large for a "
+                                         "scan", self.path)
                     ok = ok and cap.read()[0]
                 finally:
                     cap.release()
@@ -136,13 +144,17 @@ class FrameSource:
                 if not f.is_file():
                     yield Frame(k, None, "not a regular file")
                     continue
-                if f.stat().st_size == 0:
-                    yield Frame(k, None, "empty file")
-                    continue
                 # a cut-short PNG is not handed to libpng, which would print "libpng
                 # error: Read Error" on stderr naming no file: the note names it
-                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED) if _complete(f) else None
-                g = None if img is None else _to_grey(img)
+                if not _complete(f):
+                    yield Frame(k, None, "unreadable or truncated image")
+                    continue
+                # the header checked before decoding; a FIFO or device never opened
+                img = decode_image(f, self.shape)
+                if isinstance(img, str):
+                    yield Frame(k, None, img)
+                    continue
+                g = _to_grey(img)
             except (OSError, cv2.error, MemoryError, ValueError):
                 img = g = None
             if img is None or g is None:

@@ -24,6 +24,7 @@ from annulus.footage.frames import Frame, FrameSource
 from annulus.geometry.camera import Camera
 from annulus.track import marks
 from annulus.track.clock import Clock, fit_clock
+from annulus.track.consistency import model_notes, numbering_notes
 from annulus.track.geometry import flight_path_angles, frame_attitude
 from annulus.world.registry import CameraSpec, Model
 
@@ -241,6 +242,25 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
     return pool
 
 
+def end_pool(pool: ProcessPoolExecutor) -> None:
+    """Shut an interrupted pool down now: its workers ended (not left to finish their runs
+    of frames after the command has gone), then joined."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(5)
+
+
+def end_pools() -> None:
+    """Every pool of this process ended now (an interrupted command: ^C, SIGTERM)."""
+    for pool in list(_POOL.values()):
+        end_pool(pool)
+    _POOL.clear()
+
+
 @atexit.register
 def _close_pool() -> None:
     for pool in _POOL.values():
@@ -268,7 +288,7 @@ def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
             for fut in futures:
                 fut.cancel()
             _POOL.pop(workers, None)   # a broken or interrupted pool is not reused
-            pool.shutdown(wait=False, cancel_futures=True)
+            end_pool(pool)
             raise
     if progress and not _counts(progress):
         print(file=sys.stderr)
@@ -303,7 +323,8 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock |
                           spec.intrinsics.nominal_fps, spec.marks.timing_period_s,
                           spec.marks.timing_pulse_s)
     if clock is None:
-        notes.append("no timing-lamp pulses: frame times from the nominal rate, t = 0 unknown")
+        notes.append("no timing lamp found (no regular pulses in the timing box): frame times "
+                     "from the nominal rate, t = 0 unknown")
         t = (frames - frames[0]) / spec.intrinsics.nominal_fps
     else:
         t = clock.t(frames)
@@ -352,13 +373,17 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack
     `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
     the plane through the drop line, body axis taken as straight down)."""
     raw, clock, notes = timeline(raw, spec)
+    notes += numbering_notes(raw.frame.to_numpy(), raw.t_s.to_numpy(), model,
+                             spec.intrinsics.nominal_fps, clock is not None)
     if spec.kind == "side":
         table = _side_geometry(raw, spec, model)
         if "weave_dy_px" in table and not np.isfinite(table.weave_dy_px).any() and \
                 table.status.isin(["ok", "partial"]).any():
             notes.append("gate weave not measured (no reference frame): positions uncorrected")
         return ClipTrack(table, clock, spec, tuple(notes))
-    return ClipTrack(_top_geometry(raw, spec, model), clock, spec, tuple(notes))
+    table = _top_geometry(raw, spec, model)
+    timed = clock is not None and math.isfinite(clock.release_lamp_t_s)
+    return ClipTrack(table, clock, spec, tuple(notes + model_notes(table, spec, model, timed)))
 
 
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,
