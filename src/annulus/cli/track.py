@@ -24,7 +24,8 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="annulus-track", description=__doc__)
-    p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif + camera.toml) or video")
+    p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif, or one video file, + camera.toml) "
+                   "or a video file (its camera.toml beside it)")
     p.add_argument("--camera", choices=sorted(camera_profiles()),
                    help="camera profile; checked against the clip's camera.toml")
     p.add_argument("--model", help="model id (default: from the drop manifest naming the clip)")
@@ -105,8 +106,12 @@ def main(argv: list[str] | None = None) -> int:
                   "the drop line's plane, axis vertical: annulus-fuse refines both)",
                   file=sys.stderr)
     counts = res.table.status.value_counts().to_dict()
-    if not res.table.status.isin(["ok", "partial", "no_light"]).any():
-        print("annulus-track: note: the model was not measured in any frame", file=sys.stderr)
+    st = res.table.status
+    if not st.isin(["ok", "partial", "no_light"]).any():
+        data = st[~st.isin(["release_segment", "damaged"])]
+        why = ("every frame is in the release segment (no data frames)" if data.empty else
+               f"the model was not measured in any of the {len(data)} data frames")
+        print(f"annulus-track: note: {why}", file=sys.stderr)
     print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
     return 0
 

@@ -46,6 +46,23 @@ def _to_grey(img: np.ndarray) -> np.ndarray | str:
 MAX_FRAME_NUMBER = 10**9
 
 
+def folder_video(folder: Path) -> Path | None:
+    """The one video file of a clip folder that holds no frame_NNNNNN files (a scan
+    delivered as a video beside its camera.toml); None if it holds frames or no video.
+    Several videos are an error: which one is the clip is not known."""
+    try:
+        entries = [p for p in folder.iterdir() if not p.name.startswith(".")]
+    except OSError:
+        return None
+    if any(FRAME_RE.match(p.name) for p in entries):
+        return None
+    videos = sorted(p for p in entries if p.suffix.lower() in VIDEO_EXT and p.is_file())
+    if len(videos) > 1:
+        raise InputError("the clip folder holds several video files ("
+                         + ", ".join(p.name for p in videos[:3]) + "): give one", folder)
+    return videos[0] if videos else None
+
+
 class FrameSource:
     """A clip's frames in film-frame order. `numbers` lists every frame the clip holds.
 
@@ -58,6 +75,8 @@ class FrameSource:
     def __init__(self, path: str | Path, shape: tuple[int, int] | None = None):
         self.path = Path(path)
         self.shape = None if shape is None else (int(shape[0]), int(shape[1]))
+        if self.path.is_dir():
+            self.path = folder_video(self.path) or self.path
         self.video = self.path.is_file() and self.path.suffix.lower() in VIDEO_EXT
         if self.video:
             ok, n = False, 0.0
@@ -105,6 +124,14 @@ class FrameSource:
         self.numbers = sorted(found)
         self.files = [found[k] for k in self.numbers]
 
+    @staticmethod
+    def is_video_clip(path: str | Path) -> bool:
+        """Whether a clip path is a video file or a folder holding one (no frame files)."""
+        p = Path(path)
+        if p.is_dir():
+            p = folder_video(p) or p
+        return p.is_file() and p.suffix.lower() in VIDEO_EXT
+
     def __len__(self) -> int:
         return len(self.numbers)
 
@@ -114,7 +141,11 @@ class FrameSource:
     def iter_numbers(self, wanted: set[int] | None) -> Iterator[Frame]:
         """Frames in order; only those numbered in `wanted` when given (image sequences)."""
         if self.video:
-            yield from self._video()
+            if wanted is None:
+                yield from self._video()
+            elif wanted:
+                yield from (f for f in self._video(min(wanted), max(wanted) + 1)
+                            if f.number in wanted)
             return
         shape = self.shape
         for k, f in zip(self.numbers, self.files):
@@ -150,12 +181,34 @@ class FrameSource:
                                   f"{shape[1]}x{shape[0]}"), shape
         return Frame(k, g, note), shape
 
-    def _video(self) -> Iterator[Frame]:
+    def iter_video(self, start: int, stop: int | None = None) -> Iterator[Frame]:
+        """A video's frames numbered start to stop - 1 (to its end when stop is None), read
+        from a seek to `start`: a reader task's share of a video clip."""
+        return self._video(start, stop)
+
+    def _video(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         cap = cv2.VideoCapture(str(self.path))
         k = 0
         shape = self.shape
+        whole = start == 0 and stop is None
         try:
-            while True:
+            if start > 0:
+                # seek, then check the decoder is where it was asked to be; else read forward
+                try:
+                    ok = cap.set(cv2.CAP_PROP_POS_FRAMES, float(start)) and \
+                        int(cap.get(cv2.CAP_PROP_POS_FRAMES)) == start
+                except cv2.error:
+                    ok = False
+                if ok:
+                    k = start
+                else:
+                    cap.release()
+                    cap = cv2.VideoCapture(str(self.path))
+                    while k < start and cap.grab():
+                        k += 1
+                    if k < start:
+                        return
+            while stop is None or k < stop:
                 try:
                     ok, img = cap.read()
                 except cv2.error:
@@ -171,4 +224,5 @@ class FrameSource:
                 k += 1
         finally:
             cap.release()
-        self.numbers = list(range(k))
+        if whole:
+            self.numbers = list(range(k))

@@ -51,6 +51,8 @@ class _Job:
     lamp_xy: tuple[float, float] | None
     jpeg: bool
     ref: object | None = None  # the gate-weave reference (track.weave)
+    to_end: bool = False       # a video's last run: read on to its end (its frame count
+    #                            from the container is only a hint)
 
 
 @dataclass(frozen=True)
@@ -99,10 +101,15 @@ def _scan_shape(spec: CameraSpec) -> tuple[int, int]:
 
 def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
     src = FrameSource(job.path, _scan_shape(job.spec))
-    wanted = set(job.numbers)
+    if src.video:  # a seek to the run's first frame, then its frames in order
+        frames = src.iter_video(job.numbers[0], None if job.to_end else job.numbers[-1] + 1)
+    else:
+        frames = src.iter_numbers(set(job.numbers))
     prior = None
     out = []
-    for fr in src.iter_numbers(wanted):
+    for i, fr in enumerate(frames):
+        if i % CHUNK == 0:   # a video's last run may go on past CHUNK frames
+            prior = None
         row, prior, jpeg = _measure(fr, job, prior)
         out.append((row, jpeg))
     return out
@@ -134,8 +141,9 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
               progress: bool = False) -> ClipPlan:
     """The clip read up to its first readable frame (the release lamp's pixel, the gate-weave
     reference and, when the model is not yet in it, the background), the rest as runs of
-    `CHUNK` frames, each measured in order from no prior; a video or one worker is read
-    whole here, run by run the same way (no jobs left)."""
+    `CHUNK` frames, each measured in order from no prior; with one worker the clip is read
+    whole here, run by run the same way (no jobs left). A video's runs each seek to their
+    first frame (`FrameSource.iter_video`)."""
     src = FrameSource(path, _scan_shape(spec))
     numbers = list(src.numbers)
     cam = Camera.from_spec(spec)
@@ -181,7 +189,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         ref = with_background(ref, first.image, lamp_xy)
         job0 = replace(job0, ref=ref)
     rest = numbers[len(head) + 1:]
-    if src.video or workers <= 1:
+    if workers <= 1 or not rest:
         prior = None
         for i, fr in enumerate(it):
             if i % CHUNK == 0:
@@ -194,7 +202,8 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
                       end="", file=sys.stderr)
         jobs = ()
     else:
-        jobs = tuple(replace(job0, numbers=tuple(int(x) for x in rest[i:i + CHUNK]))
+        jobs = tuple(replace(job0, numbers=tuple(int(x) for x in rest[i:i + CHUNK]),
+                             to_end=src.video and i + CHUNK >= len(rest))
                      for i in range(0, len(rest), CHUNK))
     return ClipPlan(str(path), len(numbers), tuple(rows), tuple(jpegs), jobs)
 
@@ -270,8 +279,11 @@ def _segments(frames: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(gaps)])
 
 
-def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock | None, list]:
-    """The clip's clock from its lamps; adds t_s and status (release_segment set)."""
+def timeline(raw: pd.DataFrame, spec: CameraSpec, release: np.ndarray | None = None
+             ) -> tuple[pd.DataFrame, Clock | None, list]:
+    """The clip's clock from its lamps; adds t_s and status (release_segment set). The
+    release segment is, where `release` (a mask over the rows in frame order) does not say,
+    the scanned segment (split at gaps in numbering) that holds t = 0 or ends before 0.75 s."""
     notes = []
     raw = raw.sort_values("frame").reset_index(drop=True)
     frames = raw.frame.to_numpy()
@@ -295,7 +307,9 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec) -> tuple[pd.DataFrame, Clock |
             notes.append("release lamp not seen: t = 0 taken from the pulse nearest the start")
     seg = _segments(frames)
     status = raw.status2d.to_numpy().astype(object)
-    if clock is not None:
+    if release is not None:
+        status[np.asarray(release, bool) & (status != "damaged")] = "release_segment"
+    elif clock is not None:
         for s in np.unique(seg):
             ts = t[seg == s]
             if ts.min() <= 0.0 <= ts.max() or ts.max() < 0.75:
@@ -328,11 +342,13 @@ def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.Data
     return table[SIDE_COLUMNS + [c for c in table.columns if c not in SIDE_COLUMNS]]
 
 
-def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrack:
+def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model,
+                 release: np.ndarray | None = None) -> ClipTrack:
     """Clock, status and geometry for one clip's raw measurements. Top cameras: the table of
     `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
-    the plane through the drop line, body axis taken as straight down)."""
-    raw, clock, notes = timeline(raw, spec)
+    the plane through the drop line, body axis taken as straight down). `release`: see
+    `timeline`."""
+    raw, clock, notes = timeline(raw, spec, release)
     if spec.kind == "side":
         table = _side_geometry(raw, spec, model)
         if "weave_dy_px" in table and not np.isfinite(table.weave_dy_px).any() and \
@@ -363,4 +379,7 @@ def finish_track(raw: pd.DataFrame, jpegs: list[bytes], spec: CameraSpec, model:
         raise InputError(f"every one of the {len(raw)} frames is damaged (unreadable, or all "
                          "black or white)", path)
     order = np.argsort(raw.frame.to_numpy(), kind="stable")
+    if FrameSource.is_video_clip(path):
+        from annulus.track.video import analyse_video
+        return analyse_video(raw, spec, model), [jpegs[i] for i in order]
     return analyse_clip(raw, spec, model), [jpegs[i] for i in order]
