@@ -36,7 +36,7 @@ MIN_PULSES = 3         # fewest pulses a side needs (fit_clock's own minimum)
 JUMP_FRAMES = 0.08     # a jump between pulses of more than this (frames) is a candidate gap
 N_TESTED = 3           # candidates tested on every frame of a run
 MIN_CHI2 = 100.0       # a gap must lower the clock fit's chi-square this much
-MIN_RATIO = 10.0       # and its cost this many times
+MIN_RATIO = 2.0        # and its cost this many times
 DATA_START_S = 1.0     # WORLD.md: a top camera's data segment starts 1.0 s after release
 FALL_SNAP = 0.3        # of a period: the fall's offset must lie this close to whole periods
 MIN_FALL_FRAMES = 10
@@ -68,11 +68,11 @@ def _phase_jump(k, box, groups, i, nominal_fps, period, pulse):
     return float((d + period / 2) % period - period / 2), 0.5 * (cl.fps + cr.fps)
 
 
-def _joint_cost(k, n, kb, cl, cr, cw, period, pulse) -> tuple[float, float, int]:
+def _joint_cost(k, n, kb, cl, cr, cw, period, pulse) -> tuple[float, float, int, float]:
     """Least-squares costs of the clock model over the frames `k` (levels `n`, normalised)
     with one phase throughout (from the clocks of the whole run `cw`, of the frames before
     kb `cl` and of those after `cr`) and with a second phase from frame kb on, the rate and
-    the box's levels shared; and the number of frames."""
+    the box's levels shared; the number of frames; the second phase less the first (s)."""
     from scipy.optimize import least_squares
 
     from annulus.track.clock import _overlap
@@ -86,27 +86,26 @@ def _joint_cost(k, n, kb, cl, cr, cw, period, pulse) -> tuple[float, float, int]
         ov = _overlap(tms + (k - km) / fps, 0.5 / fps, period, pulse)
         return D + G * np.minimum(1.0, ov / osat)
 
-    fps = 0.5 * (cl.fps + cr.fps)
-    e0 = 0.5 / fps
+    clocks = [c for c in (cw, cl, cr) if c is not None]
     out = []
     for split in (False, True):
         best = None
-        starts = (cl,) if split else tuple(c for c in (cw, cl, cr) if c is not None)
-        for c0 in starts:
-            tm0 = _stamp(c0, km)
-            x0 = [tm0, fps, 0.0, 1.0, min(e0, pulse)]
-            lo = [tm0 - 0.5 / fps, fps * 0.999, -0.5, 0.1, 1e-6]
-            hi = [tm0 + 0.5 / fps, fps * 1.001, 0.5, 3.0, max(e0, pulse)]
+        for c0 in clocks:
+            fps = c0.fps
+            tm0 = _stamp(cl if split else c0, km)
+            x0 = [tm0, fps, 0.0, 1.0, min(0.5 / fps, pulse)]
+            lo = [tm0 - 0.5 / fps, fps * 0.995, -0.5, 0.1, 1e-6]
+            hi = [tm0 + 0.5 / fps, fps * 1.005, 0.5, 3.0, max(0.5 / fps, pulse)]
             if split:
                 t2 = _stamp(cr, km)
                 x0, lo, hi = x0 + [t2], lo + [t2 - 0.5 / fps], hi + [t2 + 0.5 / fps]
             r = least_squares(lambda x, sp=split: model(x, sp) - n, x0, bounds=(lo, hi),
                               loss="soft_l1", f_scale=0.05,
                               x_scale=[1e-4, 1e-3, 0.01, 0.01, 1e-4] + [1e-4] * split)
-            if best is None or r.cost < best:
-                best = r.cost
+            if best is None or r.cost < best[0]:
+                best = (r.cost, (r.x[5] - r.x[0]) if split else 0.0)
         out.append(best)
-    return out[0], out[1], len(k)
+    return out[0][0], out[1][0], len(k), out[1][1]
 
 
 def find_breaks(k: np.ndarray, box: np.ndarray, nominal_fps: float, period: float = 0.1,
@@ -142,21 +141,40 @@ def find_breaks(k: np.ndarray, box: np.ndarray, nominal_fps: float, period: floa
             r = _phase_jump(kk, bb, sub, i, nominal_fps, period, pulse)
             if r is not None and abs(r[0]) * r[1] > JUMP_FRAMES:
                 cands.append((abs(r[0]), i))
-        best = None
         zero = np.zeros(len(kk))
         cw = fit_clock(kk, bb, zero, nominal_fps, period, pulse) if cands else None
-        for _, i in sorted(cands, reverse=True)[:N_TESTED]:
+        nn = _normalise(bb)
+        tested: dict[int, tuple | None] = {}
+
+        def test(i: int):
+            if i in tested or not 0 <= i < len(sub) - 1:
+                return tested.get(i)
             kb = sub[i + 1][1]
             left, right = kk < kb, kk >= kb
+            tested[i] = None
+            if sum(g[1] < kb for g in sub) < MIN_PULSES or \
+                    sum(g[1] >= kb for g in sub) < MIN_PULSES:
+                return None
             cl = fit_clock(kk[left], bb[left], zero[left], nominal_fps, period, pulse)
             cr = fit_clock(kk[right], bb[right], zero[right], nominal_fps, period, pulse)
             if cl is None or cr is None:
-                continue
-            c1, c2, m = _joint_cost(kk, _normalise(bb), kb, cl, cr, cw, period, pulse)
+                return None
+            c1, c2, m, d = _joint_cost(kk, nn, kb, cl, cr, cw, period, pulse)
             chi2 = 2 * (c1 - c2) / max(2 * c2 / max(m - 6, 1), 1e-12)
-            if chi2 > MIN_CHI2 and c1 > MIN_RATIO * c2 and (best is None or chi2 > best[0]):
-                d = _stamp(cr, kb) - _stamp(cl, kb)
-                best = (chi2, i, d % period)
+            if chi2 > MIN_CHI2 and c1 > MIN_RATIO * c2:
+                tested[i] = (chi2, i, d % period)
+            return tested[i]
+
+        best = None
+        for _, i in sorted(cands, reverse=True)[:N_TESTED]:
+            r = test(i)
+            if r is not None and (best is None or r[0] > best[0]):
+                best = r
+        while best is not None:   # the gap next to the best may fit better still
+            nb = [r for r in (test(best[1] - 1), test(best[1] + 1)) if r is not None]
+            if not nb or max(nb)[0] <= best[0]:
+                break
+            best = max(nb)
         if best is None:
             return
         _, i, d = best

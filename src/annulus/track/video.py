@@ -52,6 +52,26 @@ def _release_segment(raw: pd.DataFrame, seg: np.ndarray, n_seg: int) -> tuple[in
     return None, ""
 
 
+def _splice(raw: pd.DataFrame, rows: np.ndarray, b: int) -> int:
+    """The first row after a scan gap found at usable frame b (the first frame of the first
+    pulse after it): the gap lies somewhere in the dark frames since the pulse before, and
+    the gate weave, smooth within a segment, jumps across it (the largest step of the
+    measured weave there; b itself when the weave is not measured)."""
+    box = raw.box_level.to_numpy()
+    dark, lit = np.percentile(box[rows], [5, 99.5])
+    lo = int(rows[b])
+    while lo >= 2 and not box[lo - 1] > dark + 0.08 * (lit - dark):
+        lo -= 1
+    cols = [c for c in ("weave_dx_px", "weave_dy_px") if c in raw]
+    if not cols or rows[b] - lo < 1:
+        return int(rows[b])
+    w = raw[cols].to_numpy(float)[lo - 1:int(rows[b]) + 1]
+    step = np.sqrt(np.nansum(np.diff(w, axis=0) ** 2, axis=1))
+    if not np.isfinite(w).all() or not step.size:
+        return int(rows[b])
+    return lo + int(np.argmax(step))
+
+
 def _heights(table: pd.DataFrame, spec: CameraSpec, model: Model, rows: np.ndarray):
     d = table[rows & (table.status == "ok").to_numpy()]
     if spec.kind == "side":
@@ -76,7 +96,7 @@ def analyse_video(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrac
     rows = np.flatnonzero(good)
     breaks = segments.find_breaks(idx[good], raw.box_level.to_numpy()[good], nominal, period,
                                   pulse)
-    starts = [0] + [int(rows[b]) for b, _ in breaks]
+    starts = [0] + [_splice(raw, rows, b) for b, _ in breaks]
     jumps = [d for _, d in breaks]
     seg = np.zeros(len(raw), int)
     for s in starts[1:]:
