@@ -79,3 +79,43 @@ def test_not_a_video(tmp_path):
     p.write_bytes(b"RIFF nonsense")
     with pytest.raises(InputError, match="not a readable video"):
         FrameSource(p)
+
+
+def _video(path, n, fourcc="MJPG"):
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 100, (64, 48), isColor=True)
+    for i in range(n):
+        w.write(cv2.cvtColor(_img(10 * i + 5), cv2.COLOR_GRAY2BGR))
+    w.release()
+
+
+@pytest.mark.parametrize("fourcc,ext", [("MJPG", "avi"), ("mp4v", "mp4")])
+def test_video_runs_seek_to_their_first_frame(tmp_path, fourcc, ext):
+    p = tmp_path / f"clip.{ext}"
+    _video(p, 20, fourcc)
+    whole = [f.image for f in FrameSource(p)]
+    part = list(FrameSource(p).iter_video(7, 12))
+    assert [f.number for f in part] == list(range(7, 12))
+    for f in part:
+        np.testing.assert_array_equal(f.image, whole[f.number])
+    assert [f.number for f in FrameSource(p).iter_video(15)] == list(range(15, 20))
+    assert [f.number for f in FrameSource(p).iter_numbers({3, 4, 9})] == [3, 4, 9]
+
+
+def test_folder_holding_one_video(tmp_path):
+    _video(tmp_path / "scan.avi", 5)
+    (tmp_path / "camera.toml").write_text("profile = 'mitchel10'\n")
+    src = FrameSource(tmp_path)
+    assert src.video and src.path.name == "scan.avi"
+    assert [f.number for f in src] == list(range(5))
+    assert FrameSource.is_video_clip(tmp_path) and FrameSource.is_video_clip(src.path)
+    _video(tmp_path / "other.mp4", 3, "mp4v")
+    with pytest.raises(InputError, match="several video files"):
+        FrameSource(tmp_path)
+
+
+def test_frames_beside_a_video_are_the_clip(tmp_path):
+    _video(tmp_path / "scan.avi", 5)
+    cv2.imwrite(str(tmp_path / "frame_000007.png"), _img(1))
+    src = FrameSource(tmp_path)
+    assert not src.video and src.numbers == [7]
+    assert not FrameSource.is_video_clip(tmp_path)
