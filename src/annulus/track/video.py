@@ -26,6 +26,8 @@ from annulus.track.run import ClipTrack, analyse_clip
 from annulus.world.registry import CameraSpec, Model
 
 MIN_MODEL_FRAMES = 3   # frames with the model measured that make a segment a data segment
+RELEASE_END_S = 0.75   # frames of the release segment later than this are data (the rule
+#                        `track.run.timeline` applies to a clip folder's segments)
 
 
 def _model_seen(status2d: np.ndarray) -> np.ndarray:
@@ -115,6 +117,25 @@ def analyse_video(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrac
                                       key=lambda c: -c.n_pulses)), nominal)
     notes = []
     desc = _describe(idx, starts, rel, why)
+    # The release segment ends about 0.5 s after release (WORLD.md); frames of it later than
+    # RELEASE_END_S or from the model's entry on (a scan gap not seen) are measured as data
+    # frames, their times as if the film ran on, and a note says so.
+    release = seg == rel if rel is not None else np.zeros(len(raw), bool)
+    c_rel = clocks[rel] if rel is not None else None
+    if c_rel is not None and math.isfinite(c_rel.release_lamp_t_s):
+        late = release & (c_rel.t(idx) > RELEASE_END_S)
+        # the model in view (never at release): its entry ends the release segment too
+        seen = _model_seen(raw.status2d.to_numpy()) & release
+        run = np.convolve(seen, np.ones(MIN_MODEL_FRAMES), "valid") >= MIN_MODEL_FRAMES
+        if run.any():
+            late |= release & (np.arange(len(raw)) >= int(np.argmax(run)))
+        if late.any():
+            release = release & ~late
+            notes.append(f"frames {int(idx[late][0])}-{int(idx[late][-1])} run on past "
+                         f"{RELEASE_END_S:g} s after release or show the model, with no scan "
+                         "gap seen: measured "
+                         "as data, timed as if the film ran on (a gap of nearly whole "
+                         "timing periods would not show)")
 
     def periods_before(s: int) -> int:
         """The default whole periods of the gap before segment s (s >= 1), or, for s = 0
@@ -140,8 +161,7 @@ def analyse_video(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> ClipTrac
             r = r.assign(lamp_level=0.0)
         else:
             r = r.assign(lamp_level=np.where(seg == rel, r.lamp_level, 0.0))
-        ct = analyse_clip(r, spec, model, release=seg == rel if rel is not None else
-                          np.zeros(len(r), bool))
+        ct = analyse_clip(r, spec, model, release=release)
         table = ct.table.assign(frame=idx)
         clock = ct.clock
         if t_shift and clock is not None:
