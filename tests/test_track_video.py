@@ -143,3 +143,22 @@ def test_release_segment_alone_is_said_so(clip, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "every frame is in the release segment" in err
     assert "the model was not measured" not in err
+
+
+def test_a_manifest_lists_a_video_clip(clip, tmp_path):
+    """A clip folder holding a video is a manifest's clip like a folder of frames; the model
+    is found from the manifest for the folder and for the video file in it."""
+    from annulus.cli.track import model_for_clip
+    from annulus.footage.manifest import read_manifest
+
+    _, _, _, _, videos = clip
+    path = videos["mjpg", "data"][0]
+    drop = tmp_path / "drop"
+    shutil.copytree(path.parent, drop / "clips" / CAM)
+    (drop / "manifest.toml").write_text(
+        '[drop]\nid = "v"\nmodel = "model3"\nnominal_roll_rps = 1.3\n'
+        f'[clips]\ntop = ["clips/{CAM}"]\n')
+    m = read_manifest(drop / "manifest.toml")
+    assert m.top == (f"clips/{CAM}",)
+    for c in (drop / "clips" / CAM, drop / "clips" / CAM / path.name):
+        assert model_for_clip(c, None).id == "model3"

@@ -36,13 +36,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def model_for_clip(clip: Path, model_id: str | None) -> Model:
-    """--model, else the model of a manifest up to two folders above that names this clip."""
+    """--model, else the model of a manifest up to two folders above that names this clip
+    (or, for a video file, the folder holding it)."""
     if model_id:
         try:
             return model(model_id)
         except InputError as e:
             raise InputError(e.reason, field="--model") from None
     clip = clip.resolve()
+    names = {clip, clip.parent} if clip.is_file() else {clip}  # a video in its clip folder
     unread = []  # manifests (TOML files with [drop] and [clips]) that could not be read
     for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
         for mf in sorted(folder.glob("*.toml")):
@@ -56,7 +58,7 @@ def model_for_clip(clip: Path, model_id: str | None) -> Model:
                 if looks:
                     unread.append(str(e))
                 continue
-            if any((m.folder / c).resolve() == clip for c in (*m.top, *m.side)):
+            if any((m.folder / c).resolve() in names for c in (*m.top, *m.side)):
                 return m.model
     why = f" (not read: {unread[0]})" if unread else ""
     raise InputError(f"no drop manifest names this clip{why}: give --model", clip)
