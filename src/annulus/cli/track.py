@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     if not st.isin(["ok", "partial", "no_light"]).any():
         data = st[~st.isin(["release_segment", "damaged"])]
         why = ("every frame is in the release segment (no data frames)" if data.empty else
-               f"the model was not measured in any of the {len(data)} data frames")
+               f"the model was not measured in any frame ({len(data)} data frames)")
         print(f"annulus-track: note: {why}", file=sys.stderr)
     print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
     return 0
