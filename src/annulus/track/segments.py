@@ -34,7 +34,8 @@ from annulus.world.registry import G_FT_S2, WORLD, Model
 WINDOW_PULSES = 6      # pulses each side of a candidate gap fitted for the phase
 MIN_PULSES = 3         # fewest pulses a side needs (fit_clock's own minimum)
 JUMP_FRAMES = 0.08     # a jump between pulses of more than this (frames) is a candidate gap
-N_TESTED = 3           # candidates tested on every frame of a run
+N_TESTED = 3           # candidates tested on the frames about them
+LOCAL_PULSES = 20      # pulses either side of a candidate that test it
 MIN_CHI2 = 100.0       # a gap must lower the clock fit's chi-square this much
 MIN_RATIO = 2.0        # and its cost this many times
 DATA_START_S = 1.0     # WORLD.md: a top camera's data segment starts 1.0 s after release
@@ -116,71 +117,75 @@ def find_breaks(k: np.ndarray, box: np.ndarray, nominal_fps: float, period: floa
 
     Each pair of neighbouring pulses is a candidate: the clocks fitted to the few pulses
     either side give the phase jump between them (cheap, and loose where a pulse's lit frame
-    lies wholly inside it). The few largest jumps are then tested on every frame of the run:
-    one clock against two phases with the rate shared; a gap must lower the fit's chi-square
+    lies wholly inside it). The few largest jumps are then tested on the frames of
+    `LOCAL_PULSES` pulses either side: one clock against two phases with the rate shared; a gap must lower the fit's chi-square
     by `MIN_CHI2` and its cost `MIN_RATIO` times. Each side is then searched again on its own."""
     k = np.asarray(k, float)
     box = np.asarray(box, float)
     if len(k) < 6:
         return []
-    n_all = _normalise(box)
-    groups = _pulse_groups(k, n_all)
+    groups = _pulse_groups(k, _normalise(box))
+    half = 0.5 * period * nominal_fps
+    # the cheap phase jumps, once: in a side searched again, those near its ends are only
+    # looser (the joint test below sees the side's frames alone)
+    jumps = {}
+    for i in range(len(groups) - 1):
+        r = _phase_jump(k, box, groups, i, nominal_fps, period, pulse)
+        if r is not None and abs(r[0]) * r[1] > JUMP_FRAMES:
+            jumps[i] = abs(r[0])
     out: list[tuple[int, float]] = []
+
+    def test(i: int, g0: int, g1: int):
+        """The gap before group i + 1 tested on the frames of the LOCAL_PULSES pulses either
+        side of it within groups g0 .. g1 - 1: (chi-square drop, i, jump) or None."""
+        if not (g0 + MIN_PULSES <= i + 1 <= g1 - MIN_PULSES):
+            return None
+        a0, a1 = max(g0, i + 1 - LOCAL_PULSES), min(g1, i + 1 + LOCAL_PULSES)
+        f0 = groups[a0][1] - half if a0 > 0 else -np.inf
+        f1 = groups[a1][1] if a1 < len(groups) else np.inf
+        sel = (k >= f0) & (k < f1)
+        kk, bb = k[sel], box[sel]
+        zero = np.zeros(len(kk))
+        kb = groups[i + 1][1]
+        left, right = kk < kb, kk >= kb
+        cw = fit_clock(kk, bb, zero, nominal_fps, period, pulse)
+        cl = fit_clock(kk[left], bb[left], zero[left], nominal_fps, period, pulse)
+        cr = fit_clock(kk[right], bb[right], zero[right], nominal_fps, period, pulse)
+        if cl is None or cr is None:
+            return None
+        c1, c2, m, d = _joint_cost(kk, _normalise(bb), kb, cl, cr, cw, period, pulse)
+        chi2 = 2 * (c1 - c2) / max(2 * c2 / max(m - 6, 1), 1e-12)
+        if chi2 > MIN_CHI2 and c1 > MIN_RATIO * c2:
+            return chi2, i, d % period
+        return None
 
     def search(g0: int, g1: int) -> None:   # groups g0 .. g1 - 1, frames between them
         if g1 - g0 < 2 * MIN_PULSES:
             return
-        half = 0.5 * period * nominal_fps
-        f0 = groups[g0][1] - half if g0 > 0 else -np.inf
-        f1 = groups[g1][1] if g1 < len(groups) else np.inf
-        sel = (k >= f0) & (k < f1)
-        kk, bb = k[sel], box[sel]
-        sub = groups[g0:g1]
-        cands = []
-        for i in range(len(sub) - 1):
-            r = _phase_jump(kk, bb, sub, i, nominal_fps, period, pulse)
-            if r is not None and abs(r[0]) * r[1] > JUMP_FRAMES:
-                cands.append((abs(r[0]), i))
-        zero = np.zeros(len(kk))
-        cw = fit_clock(kk, bb, zero, nominal_fps, period, pulse) if cands else None
-        nn = _normalise(bb)
+        cands = sorted(((j, i) for i, j in jumps.items() if g0 <= i < g1 - 1), reverse=True)
         tested: dict[int, tuple | None] = {}
 
-        def test(i: int):
-            if i in tested or not 0 <= i < len(sub) - 1:
-                return tested.get(i)
-            kb = sub[i + 1][1]
-            left, right = kk < kb, kk >= kb
-            tested[i] = None
-            if sum(g[1] < kb for g in sub) < MIN_PULSES or \
-                    sum(g[1] >= kb for g in sub) < MIN_PULSES:
-                return None
-            cl = fit_clock(kk[left], bb[left], zero[left], nominal_fps, period, pulse)
-            cr = fit_clock(kk[right], bb[right], zero[right], nominal_fps, period, pulse)
-            if cl is None or cr is None:
-                return None
-            c1, c2, m, d = _joint_cost(kk, nn, kb, cl, cr, cw, period, pulse)
-            chi2 = 2 * (c1 - c2) / max(2 * c2 / max(m - 6, 1), 1e-12)
-            if chi2 > MIN_CHI2 and c1 > MIN_RATIO * c2:
-                tested[i] = (chi2, i, d % period)
+        def tried(i: int):
+            if i not in tested:
+                tested[i] = test(i, g0, g1)
             return tested[i]
 
         best = None
-        for _, i in sorted(cands, reverse=True)[:N_TESTED]:
-            r = test(i)
+        for _, i in cands[:N_TESTED]:
+            r = tried(i)
             if r is not None and (best is None or r[0] > best[0]):
                 best = r
         while best is not None:   # the gap next to the best may fit better still
-            nb = [r for r in (test(best[1] - 1), test(best[1] + 1)) if r is not None]
+            nb = [r for r in (tried(best[1] - 1), tried(best[1] + 1)) if r is not None]
             if not nb or max(nb)[0] <= best[0]:
                 break
             best = max(nb)
         if best is None:
             return
         _, i, d = best
-        out.append((int(np.searchsorted(k, sub[i + 1][1])), float(d)))
-        search(g0, g0 + i + 1)
-        search(g0 + i + 1, g1)
+        out.append((int(np.searchsorted(k, groups[i + 1][1])), float(d)))
+        search(g0, i + 1)
+        search(i + 1, g1)
 
     search(0, len(groups))
     return sorted(out)
