@@ -2,7 +2,8 @@
 clip's clock, statuses and geometry as for a clip folder (`track.run.analyse_clip`).
 
 A video's frames are numbered 0, 1, 2, ... as decoded (the `frame` column keeps that
-number, so a frame can be found in the file). The scan gaps are found from the timing
+number, so a frame can be found in the file; the clip's `Clock` counts film frames, the
+decoded numbers with the gaps put back). The scan gaps are found from the timing
 lamp's phase (`track.segments.find_breaks`); each gap is put back into the numbering the
 clock is fitted on: its length modulo a timing period from the phase jump, plus a whole
 number of periods that the film does not show (from the fall where the model is measured,
