@@ -59,19 +59,27 @@ def _splice(raw: pd.DataFrame, rows: np.ndarray, b: int) -> int:
     """The first row after a scan gap found at usable frame b (the first frame of the first
     pulse after it): the gap lies somewhere in the dark frames since the pulse before, and
     the gate weave, smooth within a segment, jumps across it (the largest step of the
-    measured weave there; b itself when the weave is not measured)."""
+    measured weave there; b itself when the weave is not measured), and no later than the
+    frame in which the model comes into view."""
     box = raw.box_level.to_numpy()
     dark, lit = np.percentile(box[rows], [5, 99.5])
     lo = int(rows[b])
     while lo >= 2 and not box[lo - 1] > dark + 0.08 * (lit - dark):
         lo -= 1
+    hi = int(rows[b])
+    # the model comes into view in one of these frames: it is never in view at release, so
+    # the gap is no later than that
+    seen = _model_seen(raw.status2d.to_numpy())
+    enter = [i for i in range(max(lo, 1), hi) if seen[i] and not seen[i - 1]]
+    if enter:
+        hi = enter[0]
     cols = [c for c in ("weave_dx_px", "weave_dy_px") if c in raw]
-    if not cols or rows[b] - lo < 1:
-        return int(rows[b])
-    w = raw[cols].to_numpy(float)[lo - 1:int(rows[b]) + 1]
+    if not cols or hi - lo < 1:
+        return hi
+    w = raw[cols].to_numpy(float)[lo - 1:hi + 1]
     step = np.sqrt(np.nansum(np.diff(w, axis=0) ** 2, axis=1))
     if not np.isfinite(w).all() or not step.size:
-        return int(rows[b])
+        return hi
     return lo + int(np.argmax(step))
 
 
