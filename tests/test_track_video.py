@@ -162,3 +162,29 @@ def test_a_manifest_lists_a_video_clip(clip, tmp_path):
     assert m.top == (f"clips/{CAM}",)
     for c in (drop / "clips" / CAM, drop / "clips" / CAM / path.name):
         assert model_for_clip(c, None).id == "model3"
+
+
+def test_side_camera_reel(tmp_path):
+    """A side camera's reel (400 fps, the model in view only in its data segment) as MJPEG:
+    the same data frames measured as from its PNG frames, the same station."""
+    from annulus.track.side import station
+
+    d = load_description(ROOT / "pipelines" / "drop16.toml")
+    d = replace(d, effect="none", effect_params=(), seed=5).with_film(defects="random")
+    render_drop(plan_drop(d, ["side356"], (2.5, 3.5)), tmp_path, workers=2, progress=False)
+    folder = tmp_path / "clips" / "side356"
+    truth = pd.read_csv(tmp_path / "truth" / "side356.csv", keep_default_na=False)
+    png, _ = track_clip(folder, read_sidecar(folder), d.model, workers=1, progress=False)
+    path = tmp_path / "video" / "scan.avi"
+    path.parent.mkdir()
+    shutil.copy(folder / "camera.toml", path.parent)
+    _write_video([folder / f"frame_{k:06d}.png" for k in truth.frame], path, "mjpg")
+    res, _ = track_clip(path, read_sidecar(path.parent), d.model, workers=1, progress=False)
+    t = res.table.assign(frame=truth.frame.to_numpy()[res.table.frame.to_numpy()])
+    m = t.merge(truth, on="frame", suffixes=("", "_true"))
+    measured = m.status.isin(["ok", "partial"])
+    assert measured.sum() >= 0.95 * png.table.status.isin(["ok", "partial"]).sum()
+    assert np.abs(m.t_s - m.t_s_true)[measured].max() < 1e-3
+    a, b = station(t, "side356"), station(png.table, "side356")
+    assert abs(a.t_s - b.t_s) < 0.01 and abs(a.z_ft - b.z_ft) < 0.1
+    assert abs(a.speed_fps - b.speed_fps) < 3 * b.sigma_speed_fps
