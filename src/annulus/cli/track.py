@@ -21,7 +21,8 @@ from annulus.world.registry import Model, camera_profiles, model
 def build_parser() -> argparse.ArgumentParser:
     p = make_parser("annulus-track", __doc__,
                     "annulus-track out/demo/clips/mitchel10 --camera mitchel10 --out m10.csv")
-    p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif + camera.toml) or video")
+    p.add_argument("clip", help="clip folder (frame_NNNNNN.png/.tif, or one video file, + "
+                   "camera.toml) or a video file (its camera.toml beside it)")
     p.add_argument("--camera", choices=sorted(camera_profiles()),
                    help="camera profile; checked against the clip's camera.toml")
     p.add_argument("--model", help="model id (none: from the drop manifest naming the clip)")
@@ -32,13 +33,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def model_for_clip(clip: Path, model_id: str | None) -> Model:
-    """--model, else the model of a manifest up to two folders above that names this clip."""
+    """--model, else the model of a manifest up to two folders above that names this clip
+    (or, for a video file, the folder holding it)."""
     if model_id:
         try:
             return model(model_id)
         except InputError as e:
             raise InputError(e.reason, field="--model") from None
     clip = safe_resolve(clip)
+    names = {clip, clip.parent} if clip.is_file() else {clip}  # a video in its clip folder
     unread = []  # manifests (TOML files with [drop] and [clips]) that could not be read
     for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
         for mf in sorted(folder.glob("*.toml")):
@@ -52,7 +55,7 @@ def model_for_clip(clip: Path, model_id: str | None) -> Model:
                 if looks:
                     unread.append(str(e))
                 continue
-            if any(safe_resolve(m.folder / c) == clip for c in (*m.top, *m.side)):
+            if any(safe_resolve(m.folder / c) in names for c in (*m.top, *m.side)):
                 return m.model
     why = f" (not read: {unread[0]})" if unread else ""
     raise InputError(f"no drop manifest names this clip{why}: give --model", clip)
@@ -118,8 +121,12 @@ def main(argv: list[str] | None = None) -> int:
                   "the drop line's plane, axis vertical: annulus-fuse refines both)",
                   file=sys.stderr)
     counts = res.table.status.value_counts().to_dict()
-    if not res.table.status.isin(["ok", "partial", "no_light"]).any():
-        print("annulus-track: note: the model was not measured in any frame", file=sys.stderr)
+    st = res.table.status
+    if not st.isin(["ok", "partial", "no_light"]).any():
+        data = st[~st.isin(["release_segment", "damaged"])]
+        why = ("every frame is in the release segment (no data frames)" if data.empty else
+               f"the model was not measured in any frame ({len(data)} data frames)")
+        print(f"annulus-track: note: {why}", file=sys.stderr)
     print("annulus-track: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr)
     return 0
 
