@@ -30,18 +30,6 @@ class Frame:
     problem: str = ""  # why image is None, or a note (e.g. "16-bit")
 
 
-_PNG_END = b"IEND\xaeB`\x82"   # a PNG's last chunk: its type and CRC
-
-
-def _complete(f: Path) -> bool:
-    """False for a PNG that does not end in its IEND chunk (cut short); True otherwise."""
-    if f.suffix.lower() != ".png":
-        return True
-    with open(f, "rb") as fh:
-        fh.seek(-min(8, f.stat().st_size), 2)
-        return fh.read() == _PNG_END
-
-
 def _to_grey(img: np.ndarray) -> np.ndarray | str:
     """Grey float32 in 8-bit units, or why the image is not a scan this project reads."""
     if img.dtype not in (np.uint8, np.uint16):
@@ -174,11 +162,6 @@ class FrameSource:
             try:
                 if not f.is_file():
                     yield Frame(k, None, "not a regular file")
-                    continue
-                # a cut-short PNG is not handed to libpng, which would print "libpng
-                # error: Read Error" on stderr naming no file: the note names it
-                if not _complete(f):
-                    yield Frame(k, None, "unreadable or truncated image")
                     continue
                 # the header checked before decoding; a FIFO or device never opened
                 img = decode_image(f, self.shape)

@@ -160,6 +160,9 @@ def image_header(data: bytes) -> tuple[int, int] | None:
     return None
 
 
+PNG_END = b"IEND\xaeB`\x82"  # a whole PNG's last 8 bytes: the IEND chunk and its CRC
+
+
 def decode_image(path: str | Path, shape: tuple[int, int] | None) -> np.ndarray | str:
     """A frame file decoded as OpenCV's IMREAD_UNCHANGED would, or why it was not: not a
     regular file, too large, a header of another size than `shape` (rows, columns) or of
@@ -181,6 +184,10 @@ def decode_image(path: str | Path, shape: tuple[int, int] | None) -> np.ndarray 
         if w * h > MAX_IMAGE_PIXELS:
             return f"size {w}x{h} too large for a scan"
     elif shape is None and len(data) > 64 << 20:
+        return "unreadable or truncated image"
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[-8:] != PNG_END:
+        # a cut-short PNG is not handed to libpng, which would print "libpng error: Read
+        # Error" on stderr naming no file: the caller's note names it
         return "unreadable or truncated image"
     try:
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
