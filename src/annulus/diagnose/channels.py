@@ -168,6 +168,44 @@ def camera_check(inp: DiagnosisInput) -> ChannelFit | None:
     size = {"deg": float(c["offset_deg"]), "az_deg": float(c.get("offset_az_deg", 0.0)),
             "camera": worst, "significance": float(c["significance"]),
             "excluded_by_fusion": bool(c.get("excluded", False))}
-    # held out: the consensus compares each camera with the median of the others
-    return ChannelFit("camera", s0, s1, n_blocks, 1.0, 2, size,
-                      0.0 if c.get("excluded") else 1.0, chi2=True)
+    return ChannelFit("camera", s0, s1, n_blocks, 1.0, 2, size, camera_held_out(inp, worst),
+                      chi2=True)
+
+
+def camera_held_out(inp: DiagnosisInput, cam: str, frac: float = 0.6) -> float:
+    """The camera's offset against the median of the others, fitted on the first 60% of the
+    frames they share, predicting the last 40%, and the other way round: geometric mean of
+    the RMS ratios of the prediction error against no offset (NaN without the cameras' own
+    tilts or with fewer than three of them)."""
+    tilts = inp.camera_tilts
+    if cam not in tilts or len(tilts) < 3:
+        return math.nan
+    t = tilts[cam][0]
+
+    def at(c):
+        tc, x = tilts[c]
+        inside = (t >= tc[0]) & (t <= tc[-1])
+        v = np.interp(t, tc, x.real) + 1j * np.interp(t, tc, x.imag)
+        return np.where(inside, v, np.nan + 0j)
+
+    others = np.stack([at(c) for c in tilts if c != cam])
+    seen = np.isfinite(others.real).any(axis=0)
+    ref = np.full(len(t), np.nan + 0j)
+    if seen.any():
+        o = others[:, seen]
+        ref[seen] = np.nanmedian(o.real, axis=0) + 1j * np.nanmedian(o.imag, axis=0)
+    d = tilts[cam][1] - ref
+    ok = np.isfinite(d)
+    if ok.sum() < 40:
+        return math.nan
+    tt, d = t[ok], d[ok]
+    first, last = _split(tt, frac)
+    early, late = _split(tt, 1.0 - frac)   # the first 40% and the last 60%
+    ratios = []
+    for fit_sel, test_sel in ((first, last), (late, early)):
+        if not (fit_sel.any() and test_sel.any()):
+            return math.nan
+        m = d[fit_sel].mean()
+        ratios.append(math.sqrt(np.mean(np.abs(d[test_sel] - m) ** 2)
+                                / max(np.mean(np.abs(d[test_sel]) ** 2), 1e-30)))
+    return float(math.sqrt(ratios[0] * ratios[1]))

@@ -49,6 +49,9 @@ class DiagnosisInput:
     optics: Optics | None = None
     cameras: dict[str, dict] = field(default_factory=dict)
     light_share: np.ndarray | None = None     # the light's weight in the fused tilt, at t_s
+    # each top camera's own complex tilt (deg) at its frame times, (t_s, tilt): the camera
+    # channel's held-out check
+    camera_tilts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
     @property
     def model(self) -> Model:
@@ -87,6 +90,22 @@ def optics_from_tracks(tables: dict[str, pd.DataFrame]) -> Optics | None:
         return None
     t, d, r, c = (np.concatenate(z) for z in zip(*parts))
     return Optics(t, d, r, c)
+
+
+def camera_tilts(tables: dict[str, pd.DataFrame]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each top camera's complex tilt (deg) at its good frames, from its track table."""
+    out = {}
+    for prof, tab in tables.items():
+        if not all(c in tab for c in ("t_s", "alpha_t_deg", "phase_deg")):
+            continue
+        if "status" in tab:
+            tab = tab[tab.status.isin(GOOD)]
+        x = tab[["t_s", "alpha_t_deg", "phase_deg"]].to_numpy(float)
+        x = x[np.all(np.isfinite(x), axis=1)]
+        if len(x) >= 20:
+            x = x[np.argsort(x[:, 0])]
+            out[prof] = (x[:, 0], complex_tilt(x[:, 1], x[:, 2]))
+    return out
 
 
 def light_share(tables: dict[str, pd.DataFrame], t: np.ndarray) -> np.ndarray | None:
@@ -139,7 +158,7 @@ def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.Da
     if share is not None:
         share = np.where(np.isfinite(share), share, np.nanmedian(share))
     return DiagnosisInput(data, roll, t[ok], p[ok], optics_from_tracks(tracks or {}),
-                          dict(cameras or {}), share)
+                          dict(cameras or {}), share, camera_tilts(tracks or {}))
 
 
 def from_fused(fd, model: str | Model) -> DiagnosisInput:

@@ -41,9 +41,15 @@ def forcing_freqs(inp: DiagnosisInput, resid: np.ndarray, n: int = 3) -> np.ndar
     return np.array(sorted(x for x in fs if F_RANGE_HZ[0] <= x <= F_RANGE_HZ[1]))
 
 
-def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarray
-                  ) -> dict[str, float]:
-    ext = EXTENSIONS["periodic_forcing"]
+def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarray,
+                  ext=None) -> dict[str, float] | None:
+    """The forcing's start on top of the model `theta` (`ext`: periodic_forcing, alone or with
+    another extension); None when the residual has no line in F_RANGE_HZ to try (a short
+    drop, or one seen by one camera only)."""
+    ext = ext or EXTENSIONS["periodic_forcing"]
+    freqs = forcing_freqs(inp, resid)
+    if len(freqs) == 0:
+        return None
     th = dict(NEUTRAL)
     th.update(theta)
     th.update(force_c=0.0, force_s=0.0, force_az_deg=0.0)
@@ -55,7 +61,7 @@ def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarra
         t1[k] += 0.1
         ic.append((model_xi(inp, t1, ext) - x0) / 0.1)
     best = (math.inf, None, None)
-    for f in forcing_freqs(inp, resid):
+    for f in freqs:
         cols = []
         for az in (0.0, 90.0):
             for part in ("force_c", "force_s"):
@@ -68,9 +74,11 @@ def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarra
         y = np.concatenate([b.real, b.imag])
         c, *_ = np.linalg.lstsq(A, y, rcond=None)
         chi2 = float(np.sum((y - A @ c) ** 2))
-        if chi2 < best[0]:
+        if np.isfinite(chi2) and chi2 < best[0]:
             best = (chi2, float(f), c)
     _, f, c = best
+    if c is None:
+        return None
     C = np.array([[c[0], c[1]], [c[2], c[3]]])
     U, S, Vt = np.linalg.svd(C)
     u, v = U[:, 0], Vt[0] * S[0]
