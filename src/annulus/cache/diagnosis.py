@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from annulus.diagnose.extensions import EXTENSIONS
-from annulus.diagnose.select import Candidate, Diagnosis
+from annulus.diagnose.extensions import extension
+from annulus.diagnose.select import Candidate, Diagnosis, Step
 from annulus.diagnose.xifit import XiFit
 
 
@@ -19,9 +19,16 @@ def _cand(c: Candidate | None, ext) -> Candidate | None:
     return None if c is None else replace(c, fit=_fit(c.fit, ext))
 
 
+def _step(s: Step, ext) -> Step:
+    return replace(s, cause=_cand(s.cause, ext), before=_fit(s.before, ext))
+
+
 def _map(d: Diagnosis, ext, inp) -> Diagnosis:
     return replace(d, baseline=_fit(d.baseline, ext), extended=_cand(d.extended, ext),
-                   candidates=tuple(_cand(c, ext) for c in d.candidates), input=inp)
+                   candidates=tuple(_cand(c, ext) for c in d.candidates),
+                   steps=tuple(_step(s, ext) for s in d.steps),
+                   second_candidates=tuple(_cand(c, ext) for c in d.second_candidates),
+                   input=inp)
 
 
 def storable(d: Diagnosis) -> Diagnosis:
@@ -31,4 +38,4 @@ def storable(d: Diagnosis) -> Diagnosis:
 
 def restore(d: Diagnosis, inp) -> Diagnosis:
     """The Diagnosis `storable` made, with its extensions and its input `inp` back."""
-    return _map(d, EXTENSIONS.__getitem__, inp)
+    return _map(d, extension, inp)

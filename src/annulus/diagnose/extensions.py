@@ -39,7 +39,7 @@ class Extension:
 
     @property
     def signature(self) -> str:
-        return EFFECTS[self.effect].signature
+        return "; ".join(EFFECTS[e].signature for e in self.effect.split("+"))
 
     @property
     def k(self) -> int:
@@ -88,7 +88,9 @@ def _pair(a, b, step, scale):
 
 EXTENSIONS: dict[str, Extension] = {e.effect: e for e in [
     Extension("none"),
-    Extension("nutation", **_pair("cone_x_deg", "cone_y_deg", 0.01, 0.5)),
+    # the release coning is the baseline's (xifit.RELEASE); nutation is that coning at
+    # WORLD.md's size (select.K1_MIN_DEG), so it adds no parameter of its own
+    Extension("nutation", channel="release"),
     Extension("aero_trim", sim=_trim, **_pair("trim_x_deg", "trim_y_deg", 0.01, 0.3)),
     Extension("mass_asymmetry", sim=_mass, **_pair("mass_x_deg", "mass_y_deg", 0.005, 0.1)),
     Extension("nonlinear_damping", ("cdyn2",), {"cdyn2": 0.01}, {"cdyn2": 0.5},
@@ -112,13 +114,50 @@ NEUTRAL = {"trim_x_deg": 0.0, "trim_y_deg": 0.0, "mass_x_deg": 0.0, "mass_y_deg"
            "line_y_deg": 0.0, "cone_x_deg": 0.0, "cone_y_deg": 0.0}
 
 
+@dataclass(frozen=True)
+class _Both:
+    """The simulator fields of two extensions at once (picklable by reference)."""
+
+    a: Callable | None
+    b: Callable | None
+
+    def __call__(self, th):
+        out = dict(self.a(th)) if self.a else {}
+        out.update(self.b(th) if self.b else {})
+        return out
+
+
+def combine(a: Extension, b: Extension) -> Extension:
+    """The model extended by both `a` and `b` (named "a+b"); the evidence channel is the
+    motion's, the side channels are weighed by the caller."""
+    sim = a.sim or b.sim
+    if a.sim and b.sim:
+        sim = _Both(a.sim, b.sim)
+    return Extension(f"{a.effect}+{b.effect}", a.names + tuple(n for n in b.names
+                                                                if n not in a.names),
+                     {**a.steps, **b.steps}, {**a.scales, **b.scales}, sim,
+                     a.line or b.line, "xi", a.k_side + b.k_side)
+
+
+def extension(name: str) -> Extension:
+    """An extension by name: one of EXTENSIONS, or two of them joined by "+"."""
+    if "+" in name:
+        a, b = name.split("+", 1)
+        return combine(EXTENSIONS[a], EXTENSIONS[b])
+    return EXTENSIONS[name]
+
+
+def effects_of(ext: Extension) -> tuple[str, ...]:
+    return tuple(ext.effect.split("+"))
+
+
 def effect_size(effect: str, theta: dict[str, float], sp: SimParams,
                 side: dict[str, float]) -> dict[str, float]:
     """The extension's fit in the effect's own WORLD.md parameters (physics/effects.py)."""
     th = theta
     if effect == "nutation":
         c, a = _vec(th, "cone_x_deg", "cone_y_deg")
-        return {"cone_deg": c, "az_deg": a}
+        return {"cone_deg": c, "az_deg": a, **side}
     if effect == "aero_trim":
         m, a = _vec(th, "trim_x_deg", "trim_y_deg")
         return {"trim_deg": m, "az_deg": a}

@@ -1,19 +1,28 @@
-"""Selection: fit every candidate extension, weigh them, name a cause only on the evidence.
+"""Selection: fit every candidate extension, weigh them, name up to two causes on the evidence.
 
-A candidate's gain is its ΔBIC over the baseline, summed over the channels it changes
+The baseline is the paper's model with the release state WORLD.md gives every drop: the
+release tilt and the release coning (a transverse rate of up to 0.04 rad/s, K1 below 0.1 deg
+at 2 s). ``nutation`` is that coning at the effect's size: named only when the fitted fast
+mode is at least `K1_MIN_DEG` at 2 s, its gain that of the coning over a release without it.
+
+A candidate's gain is its ΔBIC over the model it extends, summed over the channels it changes
 (`channels`): the fused ξ (every effect in the motion, and light_offset's share of the
 fused tilt), the roll rate (roll_decay), light minus ellipse (light_offset) and the camera
-consensus (camera_pose_error). The ξ channel's correlation time is taken from the best-
-fitting candidate's residual, so the baseline's unmodelled structure does not discount
-the evidence against it.
+channel (camera_pose_error). The ξ channel's correlation time is taken from the best-
+fitting candidate's residual, so the model's unmodelled structure does not discount the
+evidence against it.
 
 The best candidate is named when (1) its ΔBIC is at least `BIC_MIN` and (2) it passes a
 held-out check in its evidence channel: fitted on the first 60% of the drop it predicts the
-last 40%, and fitted on the last 60% the first 40%, better than the baseline fitted the same
-way (geometric mean of the two RMS ratios below `HELD_MAX`); in the roll-rate and optics
-channels the forward half of that; for a camera the check is fusion's: that camera against
-the median of the others. Otherwise the
-cause is ``none``.
+last 40%, and fitted on the last 60% the first 40%, better than the model without it fitted
+the same way (geometric mean of the two RMS ratios below `HELD_MAX`); in the roll-rate and
+optics channels the forward half of that; for a camera its offset against the others fitted
+on one part predicting the other. Then every remaining extension is fitted on top of the
+first cause, and a second is named by the same two tests against the one-cause model.
+Effects that share a signature are told apart by their side channels (the light by light
+minus ellipse, whose fitted line then fixes the light's share of ξ; a camera by the camera
+channel); where the data cannot, the step says "not separable" with both candidates.
+At most `MAX_CAUSES` are named; otherwise the cause is ``none``.
 """
 
 from __future__ import annotations
@@ -25,17 +34,25 @@ import numpy as np
 
 from annulus.diagnose import channels, residuals
 from annulus.diagnose.channels import ChannelFit, delta_bic
-from annulus.diagnose.extensions import EXTENSIONS, effect_size
+from annulus.diagnose.extensions import EXTENSIONS, combine, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
 from annulus.diagnose.starts import forcing_start, nutation_start
-from annulus.diagnose.xifit import XiFit, fit_xi, predict_late, sim_of
+from annulus.diagnose.xifit import BASE, RELEASE, XiFit, fit_xi, k1_at, predict_late, sim_of
 from annulus.match.start import start_values
 from annulus.physics.sixdof import simulate
 
 BIC_MIN = 10.0
 HELD_MAX = 0.97
 EARLY = 0.6
-COSTLY = ("nutation", "periodic_forcing", "nonlinear_static", "nonlinear_damping")
+K1_MIN_DEG = 1.0      # WORLD.md's nutation: K1 of 2-6 deg at 2 s; the release's: under 0.1
+MAX_CAUSES = 2
+COSTLY = ("periodic_forcing", "nonlinear_static", "nonlinear_damping", "mass_asymmetry")
+LINE = ("line_x_deg", "line_y_deg")
+# pairs of effects with one signature in ξ (docs/diagnosis.md)
+SHARED_SIGNATURE = (frozenset({"light_offset", "aero_trim"}),
+                    frozenset({"air_current", "camera_pose_error"}),
+                    frozenset({"nonlinear_damping", "periodic_forcing"}))
+NONE = EXTENSIONS["none"]
 
 
 @dataclass(frozen=True)
@@ -43,15 +60,14 @@ class Candidate:
     effect: str
     delta_bic: float
     delta_bic_xi: float
-    fit: XiFit | None
+    fit: XiFit | None      # the model with this effect (and the causes before it)
     side: ChannelFit | None
     size: dict
 
     def to_json(self, base: XiFit) -> dict:
         out = {"effect": self.effect, "delta_bic": _num(self.delta_bic),
                "delta_bic_motion": _num(self.delta_bic_xi),
-               "params": {k: _num(v) if not isinstance(v, (str, bool)) else v
-                          for k, v in self.size.items()}}
+               "params": _params(self.size)}
         if self.fit is not None:
             out.update(rms_deg=_num(self.fit.rms_deg), C_dyn=_num(self.fit.theta["Cdyn"]),
                        rms_ratio=_num(self.fit.rms_deg / base.rms_deg))
@@ -63,31 +79,68 @@ class Candidate:
 
 
 @dataclass(frozen=True)
+class Step:
+    """One named cause: its candidate (whose fit is the model with every cause so far), the
+    model it extends, its held-out check and, where the runner-up shares its signature and
+    the data cannot tell them apart, both names."""
+
+    cause: Candidate
+    before: XiFit
+    held_out: dict
+    not_separable: tuple[str, ...] = ()
+
+    def to_json(self) -> dict:
+        f = self.cause.fit or self.before
+        cd, sd = f.cdyn
+        out = {"effect": self.cause.effect, "delta_bic": _num(self.cause.delta_bic),
+               "held_out_ratio": _num(self.held_out.get("ratio", math.nan)),
+               "held_out_check": self.held_out.get("check"),
+               "params": _params(self.cause.size), "rms_deg": _num(f.rms_deg),
+               "C_dyn": _num(cd), "C_dyn_sigma": _num(sd),
+               "C_malpha": _num(f.theta["Cmalpha"]),
+               "rms_ratio": _num(f.rms_deg / self.before.rms_deg)}
+        if self.not_separable:
+            out["not_separable"] = list(self.not_separable)
+        return out
+
+
+@dataclass(frozen=True)
 class Diagnosis:
     named_cause: str
     baseline: XiFit
-    extended: Candidate | None      # the named cause's, or None
+    extended: Candidate | None      # the model with every named cause, or None
     candidates: tuple[Candidate, ...]
     noise_floor_deg: float
     held_out: dict
     residuals: dict
     evidence: str
     input: DiagnosisInput | None = field(default=None, repr=False, compare=False)
+    named_causes: tuple[str, ...] = ()
+    steps: tuple[Step, ...] = ()
+    second_candidates: tuple[Candidate, ...] = ()
+    release: dict = field(default_factory=dict)
+    limit_cycle: dict | None = None
+    notes: tuple[str, ...] = ()
 
     def to_json(self) -> dict:
         b = self.baseline
         cd, sd = b.cdyn
         out = {"named_cause": self.named_cause,
+               "named_causes": list(self.named_causes) or ["none"],
                "baseline": {"rms_deg": _num(b.rms_deg), "C_dyn": _num(cd),
                             "C_dyn_sigma": _num(sd), "C_malpha": _num(b.theta["Cmalpha"]),
-                            "converged": b.converged},
+                            "converged": b.converged,
+                            "release": _clean(self.release)},
                "noise_floor_deg": _num(self.noise_floor_deg)}
         e = self.extended
         if e is not None:
             # a camera's pose error leaves the fused track (without that camera) as it is
             f = e.fit or b
             ce, se = f.cdyn
-            out["extended"] = {"effect": e.effect, "params": e.to_json(b)["params"],
+            params = (_params(e.size) if len(self.steps) < 2 else
+                      {s.cause.effect: _params(s.cause.size) for s in self.steps})
+            out["extended"] = {"effect": e.effect, "effects": list(self.named_causes),
+                               "params": params,
                                "rms_deg": _num(f.rms_deg), "C_dyn": _num(ce),
                                "C_dyn_sigma": _num(se),
                                "C_malpha": _num(f.theta["Cmalpha"]),
@@ -100,10 +153,14 @@ class Diagnosis:
         else:
             out["extended"] = None
             out["gain"] = None
+        out["steps"] = [s.to_json() for s in self.steps]
         out["candidates"] = [c.to_json(b) for c in self.candidates]
+        out["second_candidates"] = [c.to_json(b) for c in self.second_candidates]
         out["held_out"] = {k: (_num(v) if isinstance(v, float) else v)
                            for k, v in self.held_out.items()}
+        out["limit_cycle"] = _clean(self.limit_cycle)
         out["residuals"] = _clean(self.residuals)
+        out["notes"] = list(self.notes)
         out["evidence"] = self.evidence
         return out
 
@@ -113,6 +170,10 @@ def _num(v):
     return v if math.isfinite(v) else None
 
 
+def _params(size: dict) -> dict:
+    return {k: _num(v) if not isinstance(v, (str, bool)) else v for k, v in size.items()}
+
+
 def _clean(x):
     if isinstance(x, dict):
         return {k: _clean(v) for k, v in x.items()}
@@ -120,13 +181,15 @@ def _clean(x):
         return [_clean(v) for v in x]
     if isinstance(x, (bool, str)) or x is None:
         return x
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
     if isinstance(x, (int, float, np.floating, np.integer)):
         return _num(x) if isinstance(x, (float, np.floating)) else int(x)
     return x
 
 
 def _distance(inp: DiagnosisInput, theta: dict[str, float]):
-    sp = sim_of(inp, theta, EXTENSIONS["none"], float(inp.p_t_s.max()))
+    sp = sim_of(inp, theta, NONE, float(inp.p_t_s.max()))
     traj = simulate(sp, stop_at_net=False)
 
     def dist(t):
@@ -135,38 +198,126 @@ def _distance(inp: DiagnosisInput, theta: dict[str, float]):
     return dist
 
 
-def _start(inp, effect, base, roll) -> dict | None:
-    th = dict(base.theta)
-    if effect == "nutation":
-        return nutation_start(inp, th)
-    if effect == "periodic_forcing":
-        return forcing_start(inp, th, base.resid_deg)
-    if effect == "roll_decay":
+def _hold_of(fit: XiFit) -> tuple[str, ...]:
+    """The parameters of the fit's model it held at their values."""
+    return tuple(k for k in BASE + fit.ext.names if k not in fit.free)
+
+
+def _line_of(side: dict) -> dict[str, float]:
+    """The light's line in ξ as light minus ellipse measures it (δ, the light's share of
+    it in the fused tilt being applied by the model)."""
+    o = side.get("optics")
+    d = o.size["tilt_deg"] * np.exp(1j * math.radians(o.size["az_deg"]))
+    return {"line_x_deg": float(d.real), "line_y_deg": float(d.imag)}
+
+
+def _fit_on(inp: DiagnosisInput, name: str, ref: XiFit, roll, first: str | None = None,
+            line: dict | None = None) -> XiFit | None:
+    """The model `ref` (the baseline, or the first cause's model) extended by `name`'s
+    extension (None: no start). With `line` the light's line in ξ is held there."""
+    ext = EXTENSIONS[name] if first is None else combine(EXTENSIONS[first], EXTENSIONS[name])
+    th = dict(ref.theta)
+    hold = _hold_of(ref)
+    if line is not None:
+        th.update(line)
+        hold = tuple(set(hold) | set(LINE))
+    if name == "roll_decay":
         if roll is None:
             return None
-        return dict(th, Clp=roll.size["Clp"], p0_rps=roll.size["p0_rps"])
-    return th
-
-
-def _fit_extension(inp: DiagnosisInput, name: str, base: XiFit, roll) -> XiFit | None:
-    """One candidate's ξ fit (None: no start); a task of its own, run anywhere."""
-    ext = EXTENSIONS[name]
-    start = _start(inp, name, base, roll)
-    if start is None:
-        return None
-    f = fit_xi(inp, start, ext)
-    if f.chi2 > base.chi2 and ext.names:
-        # the baseline is a point of every extension (its parameters neutral): a
+        th.update(Clp=roll.size["Clp"], p0_rps=roll.size["p0_rps"])
+    plain = dict(th)
+    if name == "periodic_forcing":
+        th = forcing_start(inp, th, ref.resid_deg, ext)
+        if th is None:
+            return None
+    f = fit_xi(inp, th, ext, hold=hold)
+    if f.chi2 > ref.chi2 and ext.names:
+        # the model extended is a point of every extension (its parameters neutral): a
         # special start that ends worse has found a local minimum
-        f = min(f, fit_xi(inp, base.theta, ext), key=lambda x: x.chi2)
+        f = min(f, fit_xi(inp, plain, ext, hold=hold), key=lambda x: x.chi2)
     return f
 
 
-def _submit(pool, fn, *args):
+def _submit(pool, fn, *args, **kw):
     """pool.submit(fn, *args), or a thunk computing it here without a pool."""
     if pool is None:
-        return lambda: fn(*args)
-    return pool.submit(fn, *args).result
+        return lambda: fn(*args, **kw)
+    return pool.submit(fn, *args, **kw).result
+
+
+def _k_xi(name: str, fit: XiFit | None) -> int:
+    return 0 if fit is None else sum(n in fit.free for n in EXTENSIONS[name].names)
+
+
+def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], side: dict,
+                names: list[str]) -> list[Candidate]:
+    """Each of `names` weighed against the model `ref` it extends."""
+    good = [f for f in fits.values() if f is not None]
+    tau = min([ref, *good], key=lambda f: f.chi2).tau
+    t_end = float(inp.data.t_s[-1])
+    out = []
+    for name in names:
+        ext = EXTENSIONS[name]
+        f = fits.get(name)
+        s = side.get(ext.channel) if ext.channel not in ("xi", "release") else None
+        if ext.channel in ("p", "optics", "camera") and s is None:
+            continue
+        if ext.channel != "camera" and f is None:
+            continue
+        dbx = delta_bic(ref.chi2, f.chi2, ref.n, tau, _k_xi(name, f)) if f else 0.0
+        total = dbx + (s.delta_bic if s is not None else 0.0)
+        sp = sim_of(inp, f.theta, f.ext, t_end) if f else None
+        size = effect_size(name, f.theta if f else {}, sp, s.size if s else {})
+        out.append(Candidate(name, total, dbx, f, s, size))
+    return out
+
+
+def _nutation(inp: DiagnosisInput, with_cone: XiFit, without: XiFit) -> Candidate | None:
+    """The release coning as the cause `nutation`, when its fast mode is at WORLD.md's size."""
+    k1 = k1_at(inp, with_cone.theta, with_cone.ext)
+    if k1 < K1_MIN_DEG:
+        return None
+    tau = min(with_cone, without, key=lambda f: f.chi2).tau
+    dbx = delta_bic(without.chi2, with_cone.chi2, without.n, tau, len(RELEASE))
+    size = effect_size("nutation", with_cone.theta, None, {"K1_deg_at_2s": k1})
+    return Candidate("nutation", dbx, dbx, with_cone, None, size)
+
+
+def _release(inp: DiagnosisInput, fit: XiFit, b0: XiFit) -> dict:
+    from annulus.match.forward import polar
+
+    c, az = polar(fit.theta["cone_x_deg"], fit.theta["cone_y_deg"])
+    m = inp.model
+    rate = m.Ix_slug_ft2 * 2 * math.pi * inp.data.p_rps * math.tan(math.radians(c)) \
+        / m.I_slug_ft2
+    a, f = polar(fit.theta["alpha0_x_deg"], fit.theta["alpha0_y_deg"])
+    return {"tilt_deg": a, "tilt_az_deg": f, "coning_deg": c, "coning_az_deg": az,
+            "transverse_rate_rad_s": rate,
+            "K1_deg_at_2s": k1_at(inp, fit.theta, fit.ext),
+            "coning_delta_bic": delta_bic(b0.chi2, fit.chi2, b0.n,
+                                          min(fit, b0, key=lambda x: x.chi2).tau,
+                                          len(RELEASE))}
+
+
+def _separable(chosen: Candidate, cands: list[Candidate]) -> tuple[str, ...]:
+    """Both names when the runner-up shares the chosen one's signature and gains within
+    BIC_MIN of it (the data cannot tell them apart)."""
+    for c in cands:
+        if c.effect == chosen.effect:
+            continue
+        if frozenset({c.effect, chosen.effect}) in SHARED_SIGNATURE \
+                and c.delta_bic >= BIC_MIN and chosen.delta_bic - c.delta_bic < BIC_MIN:
+            return (chosen.effect, c.effect)
+    return ()
+
+
+def _pick(inp, cands: list[Candidate], ref_of, pool) -> tuple[Candidate | None, dict]:
+    """The best candidate if it passes both tests (ΔBIC, held out), and its check."""
+    if not cands or cands[0].delta_bic < BIC_MIN:
+        return None, {}
+    c = cands[0]
+    held = _held_out(inp, ref_of(c), c, pool)
+    return (c if held["ratio"] < HELD_MAX else None), held
 
 
 def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
@@ -174,65 +325,172 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     """Diagnose one drop (see the module docstring). With `pool` (a concurrent.futures
     executor) the candidates' fits run on it; the result is the same."""
     d = inp.data
+    notes: list[str] = []
     th0 = start_values(d, inp.model.CLalpha, nutation=False)
     th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
-    base = fit_xi(inp, th0, EXTENSIONS["none"])
+    b0 = fit_xi(inp, th0, NONE, hold=RELEASE)          # released without coning (the paper's)
+    # the baseline: the release coning fitted with the tilt, from none and from the two
+    # modes' superposition
+    tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
+             _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
+    base = min((f() for f in tries), key=lambda f: f.chi2)
     # the motion's candidates first, the costliest first (as measured on drop 16), so the
     # pool works while the side channels are fitted here and no long fit comes last
-    xi = sorted((n for n, e in EXTENSIONS.items() if n != "none" and e.channel == "xi"),
+    xi = sorted((n for n, e in EXTENSIONS.items() if e.channel == "xi" and n != "none"),
                 key=lambda n: (n not in COSTLY, COSTLY.index(n) if n in COSTLY else 0))
-    todo = {n: _submit(pool, _fit_extension, inp, n, base, None) for n in xi}
+    todo = {n: _submit(pool, _fit_on, inp, n, base, None) for n in xi}
     side = {"p": channels.roll_fit(inp, _distance(inp, base.theta)),
             "optics": channels.optics_fit(inp), "camera": channels.camera_check(inp)}
     for name, ext in EXTENSIONS.items():
-        if ext.channel not in ("xi", "camera") and side[ext.channel] is not None:
-            todo[name] = _submit(pool, _fit_extension, inp, name, base, side["p"])
-    fits: dict[str, XiFit] = {}
-    for name in EXTENSIONS:
-        f = todo[name]() if name in todo else None
-        if f is not None:
-            fits[name] = f
-    best_xi = min([base, *fits.values()], key=lambda f: f.chi2)
-    tau = best_xi.tau
-    cands = []
-    for name, ext in EXTENSIONS.items():
-        if name == "none":
-            continue
-        f = fits.get(name)
-        s = side.get(ext.channel) if ext.channel != "xi" else None
-        if f is None and s is None:
-            continue
-        if ext.channel != "xi" and s is None:
-            continue
-        dbx = delta_bic(base.chi2, f.chi2, base.n, tau, len(ext.names)) if f else 0.0
-        total = dbx + (s.delta_bic if s is not None else 0.0)
-        sp = sim_of(inp, f.theta, ext, float(d.t_s[-1])) if f else None
-        size = effect_size(name, f.theta if f else {}, sp, s.size if s else {})
-        cands.append(Candidate(name, total, dbx, f, s, size))
+        if ext.channel in ("p", "optics") and side[ext.channel] is not None:
+            todo[name] = _submit(pool, _fit_on, inp, name, base, side["p"])
+    fits = {n: f() for n, f in todo.items()}
+    if "periodic_forcing" in fits and fits["periodic_forcing"] is None:
+        notes.append("periodic_forcing not tried: the residual has no line between "
+                     "0.1 and 1.6 Hz to start it from (a short drop, or one camera)")
+    singles = [n for n in EXTENSIONS if n not in ("none", "nutation")]
+    cands = _candidates(inp, base, fits, side, singles)
+    nut = _nutation(inp, base, b0)
+    if nut is not None:
+        cands.append(nut)
     cands.sort(key=lambda c: -c.delta_bic)
+    refs = {"nutation": b0}
+    c1, held = _pick(inp, cands, lambda c: refs.get(c.effect, base), pool)
+    steps: list[Step] = []
+    second: list[Candidate] = []
+    if c1 is not None:
+        before = b0 if c1.effect == "nutation" else base
+        steps.append(Step(c1, before, held, _separable(c1, cands)))
+        rest, m1 = _second_round(inp, c1, base, b0, cands, side, pool)
+        second = rest
+        refs2 = {c.effect: m1 for c in rest}
+        if any(c.effect == "nutation" for c in rest):
+            refs2["nutation"] = _no_cone(inp, m1)
+        c2, held2 = _pick(inp, rest, lambda c: refs2.get(c.effect, m1), pool)
+        if c2 is not None:
+            steps.append(Step(c2, m1, held2, _separable(c2, rest)))
+        elif rest and rest[0].delta_bic >= BIC_MIN:
+            notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                         f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
+                         f"check (ratio {held2.get('ratio', math.nan):.2f})")
+    named = tuple(s.cause.effect for s in steps)
+    shown = b0 if "nutation" in named else base
+    ext_c = _extended(inp, steps, side) if steps else None
+    for s in steps:
+        if s.not_separable and not set(s.not_separable) <= set(named):
+            notes.append(f"{' and '.join(s.not_separable)} share a signature and the data "
+                         f"do not tell them apart: named {s.cause.effect}, the other is as "
+                         "likely")
+    lc = None
+    if "nonlinear_damping" in named and ext_c is not None and ext_c.fit is not None:
+        from annulus.diagnose.limit import limit_cycle
+
+        lc = limit_cycle(inp, ext_c.fit)
     floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
     V = speed_fps or inp.model.terminal_speed_fps()
     lines = residuals.body_lines_hz(inp.model, d.p_rps, V)
-    res = residuals.analyse(d.t_s, d.xi_deg, d.xi_deg - base.resid_deg, lines, tau)
-    named, ext_c, held = "none", None, {}
-    if cands and cands[0].delta_bic >= BIC_MIN:
-        c = cands[0]
-        held = _held_out(inp, base, c, pool)
-        if held["ratio"] < HELD_MAX:
-            named, ext_c = c.effect, c
-    return Diagnosis(named, base, ext_c, tuple(cands), floor, held, res,
-                     _evidence(named, base, ext_c, cands, floor, held, res), inp)
+    res = residuals.analyse(d.t_s, d.xi_deg, d.xi_deg - shown.resid_deg, lines, shown.tau)
+    first = named[0] if named else "none"
+    rel = _release(inp, base, b0)
+    ev = _evidence(first, shown, steps[0].cause if steps else None, cands, floor, held, res)
+    if len(steps) > 1:
+        s2 = steps[1]
+        ev += (f" On top of it, {s2.cause.effect} ({_size_text(s2.cause)}) gains delta BIC "
+               f"{s2.cause.delta_bic:.0f}; held out: RMS ratio {s2.held_out['ratio']:.2f} "
+               f"against the one-cause model.")
+    if "nutation" not in named:
+        ev += (f" The release's coning is {rel['coning_deg']:.3f} deg (K1 "
+               f"{rel['K1_deg_at_2s']:.3f} deg at 2 s, a transverse rate of "
+               f"{rel['transverse_rate_rad_s']:.4f} rad/s): part of the baseline.")
+    if lc is not None:
+        ev += (f" Predicted limit cycle {lc['amplitude_deg']:.1f} +- {lc['sigma_deg']:.1f} "
+               f"deg ({'reached' if lc['reached'] else 'not reached'} in the drop; the "
+               f"fitted 6-DOF run on at terminal speed settles at "
+               f"{lc['amplitude_deg_6dof']:.1f} deg).")
+    return Diagnosis(first, shown, ext_c, tuple(cands), floor, held, res, ev, inp,
+                     named, tuple(steps), tuple(second), rel, lc, tuple(notes))
 
 
-def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate, pool=None) -> dict:
+def _no_cone(inp: DiagnosisInput, m: XiFit) -> XiFit:
+    return fit_xi(inp, dict(m.theta, cone_x_deg=0.0, cone_y_deg=0.0), m.ext,
+                  hold=tuple(set(_hold_of(m)) | set(RELEASE)))
+
+
+def _second_round(inp, c1: Candidate, base: XiFit, b0: XiFit, cands: list[Candidate],
+                  side: dict, pool) -> tuple[list[Candidate], XiFit]:
+    """Every remaining extension on top of the first cause: the candidates, best first, and
+    the one-cause model they extend."""
+    if c1.effect in ("nutation", "camera_pose_error"):
+        # the one-cause model is the baseline's (its coning, or the fused track as it is):
+        # the first round already weighed the others against it
+        rest = [c for c in cands if c.effect != c1.effect]
+        return rest, base
+    light = "light_offset" in (c1.effect,) and side.get("optics") is not None
+    m1 = c1.fit
+    if light:
+        # the light's line in ξ fixed by the side channel, so a trim's line is left to it
+        m1 = fit_xi(inp, dict(c1.fit.theta, **_line_of(side)), c1.fit.ext,
+                    hold=tuple(set(_hold_of(c1.fit)) | set(LINE)))
+    names = [n for n in EXTENSIONS
+             if n not in ("none", "nutation", c1.effect)
+             and (EXTENSIONS[n].channel == "xi" or (EXTENSIONS[n].channel in ("p", "optics")
+                                                    and side.get(EXTENSIONS[n].channel)))]
+    names.sort(key=lambda n: (n not in COSTLY, COSTLY.index(n) if n in COSTLY else 0))
+    todo = {}
+    for n in names:
+        line = _line_of(side) if (n == "light_offset" or light) \
+            and side.get("optics") is not None else None
+        todo[n] = _submit(pool, _fit_on, inp, n, m1, side["p"], c1.effect, line)
+    fits = {n: f() for n, f in todo.items()}
+    rest = _candidates(inp, m1, fits, side,
+                       [n for n in EXTENSIONS if n not in ("none", "nutation", c1.effect)])
+    if k1_at(inp, m1.theta, m1.ext) >= K1_MIN_DEG:
+        nut = _nutation(inp, m1, _no_cone(inp, m1))
+        if nut is not None:
+            rest.append(nut)
+    rest.sort(key=lambda c: -c.delta_bic)
+    return rest, m1
+
+
+def _extended(inp: DiagnosisInput, steps: list[Step], side: dict) -> Candidate:
+    """The model with every named cause, its sizes from that model."""
+    if len(steps) == 1:
+        return steps[0].cause
+    fit = steps[-1].cause.fit or steps[-1].before
+    sizes = {}
+    t_end = float(inp.data.t_s[-1])
+    sp = sim_of(inp, fit.theta, fit.ext, t_end)
+    for s in steps:
+        e = s.cause.effect
+        ch = EXTENSIONS[e].channel
+        sd = s.cause.side.size if s.cause.side is not None else {}
+        if ch in ("camera", "optics", "p"):
+            sizes[e] = effect_size(e, fit.theta, sp, sd) if ch != "camera" else dict(sd)
+        else:
+            sizes[e] = effect_size(e, fit.theta, sp, sd)
+    flat = {f"{e}.{k}": v for e, sz in sizes.items() for k, v in sz.items()}
+    return Candidate("+".join(s.cause.effect for s in steps),
+                     float(sum(s.cause.delta_bic for s in steps)),
+                     float(sum(s.cause.delta_bic_xi for s in steps)), fit,
+                     steps[-1].cause.side, flat)
+
+
+def _size_text(c: Candidate) -> str:
+    return ", ".join(f"{k} {v:.3g}" for k, v in c.size.items()
+                     if isinstance(v, float) and k in _shown(c.effect))
+
+
+def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
     ext = EXTENSIONS[c.effect]
     if ext.channel in ("p", "optics", "camera"):
         how = {"p": "roll rate fitted on the first 60% of the drop, predicting the rest",
                "optics": "light-minus-ellipse line fitted on the first 60%, predicting the "
                          "rest",
-               "camera": "the camera against the median of the others (fusion's "
-                         "consensus)"}[ext.channel]
-        return {"check": how, "ratio": float(c.side.held_out_ratio)}
+               "camera": "the camera's offset against the median of the others fitted on "
+                         "60% of the drop (first, then last), predicting the rest"
+               }[ext.channel]
+        r = float(c.side.held_out_ratio)
+        return {"check": how, "ratio": r if math.isfinite(r) else math.inf}
     t = inp.data.t_s
     span = t.max() - t.min()
     ratios, out = [], {}
@@ -241,8 +499,9 @@ def _held_out(inp: DiagnosisInput, base: XiFit, c: Candidate, pool=None) -> dict
     ways = [(way, np.flatnonzero(fit_sel), np.flatnonzero(test_sel)) for way, fit_sel, test_sel
             in (("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
                 ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span))]
-    fits = [(_submit(pool, fit_xi, inp, base.theta, EXTENSIONS["none"], fs),
-             _submit(pool, fit_xi, inp, c.fit.theta, ext, fs)) for _, fs, _ in ways]
+    fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=_hold_of(ref)),
+             _submit(pool, fit_xi, inp, c.fit.theta, c.fit.ext, fs, hold=_hold_of(c.fit)))
+            for _, fs, _ in ways]
     for (way, _, ts), (b_e, e_e) in zip(ways, fits):
         b_e, e_e = b_e(), e_e()
         rb, re_ = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
@@ -275,8 +534,7 @@ def _evidence(named, base, c, cands, floor, held, res) -> str:
                f"held-out check (ratio {held.get('ratio', math.nan):.2f})")
         return head + f" No cause is named: {why}."
     nxt = next((x for x in cands if x.effect != named), None)
-    size = ", ".join(f"{k} {v:.3g}" for k, v in c.size.items()
-                     if isinstance(v, float) and k in _shown(named))
+    size = _size_text(c)
     after = f" brings it to {c.fit.rms_deg:.3f} deg," if c.fit is not None else ""
     vs = (f" against {nxt.delta_bic:.0f} for the next candidate ({nxt.effect})"
           if nxt is not None else "")

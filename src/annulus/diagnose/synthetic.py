@@ -15,6 +15,7 @@ ones from ``t_four_s``.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -51,7 +52,7 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
     w_l, w_e = 1 / s_l ** 2, 1 / s_e ** 2
     s_c = 1 / math.sqrt(w_l + w_e)
     corr = corr_time_s * fps
-    tilts, light, ell, seen = {}, {}, {}, {}
+    tilts, light, ell, seen, own = {}, {}, {}, {}, {}
     for k, cam in enumerate(TOPS):
         e = ar1_noise(rng, n, corr, size=4)
         pose = pose_error_deg * np.exp(1j * math.radians(pose_az_deg)) \
@@ -61,6 +62,7 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
         seen[cam] = t >= (t0_s if cam.endswith("6") else t_four_s)
         xc = np.where(seen[cam], (w_l * xl + w_e * xe) / (w_l + w_e), np.nan)
         light[cam], ell[cam] = xl, xe
+        own[cam] = (t[seen[cam]], xc[seen[cam]])
         tilts[cam] = np.tan(np.radians(np.abs(xc)))[:, None] * np.column_stack(
             [np.cos(np.angle(xc)), np.sin(np.angle(xc))])
     kept, bias = check_cameras(t, tilts)
@@ -78,19 +80,37 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
     ot, od, orr, oc = (np.concatenate(z) for z in zip(*parts))
     return DiagnosisInput(data, roll_m[ok], t, p, Optics(ot, od, orr, oc),
                           {c: b.as_dict() for c, b in bias.items()},
-                          np.full(int(ok.sum()), w_l / (w_l + w_e)))
+                          np.full(int(ok.sum()), w_l / (w_l + w_e)), own)
 
 
 BASE_MODELS = ("model1", "model3", "cone70")
 BASE_ROLL_RPS = (1.3, 2.61)
 
 
+RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: every release leaves a transverse rate below this
+
+
+def release_cone_deg(model, p_rps: float, rate_rad_s: float) -> float:
+    """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
+    with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
+    return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
+                                  / (model.Ix_slug_ft2 * 2 * math.pi * p_rps)))
+
+
 def hidden_effect_drop(effect: str, size_frac: float, seed: int,
                        noise_deg: float = 0.07) -> tuple[DiagnosisInput, dict]:
     """A measurement-level drop carrying `effect` at the fraction `size_frac` (0: the low
     end, 1: the high end) of its WORLD.md size range, every other parameter drawn from
-    `seed`: model, roll rate, C_dyn, release tilt, the effect's azimuths and frequency.
+    `seed`: model, roll rate, C_dyn, release tilt, the release's transverse rate (up to
+    `RELEASE_RATE_MAX`), the effect's azimuths and frequency.
     For tests and benchmarks: returns the input (all the diagnosis may see) and the truth."""
+    return hidden_effects_drop((effect,), (size_frac,), seed, noise_deg)
+
+
+def hidden_effects_drop(effects: tuple[str, ...], size_fracs: tuple[float, ...], seed: int,
+                        noise_deg: float = 0.07) -> tuple[DiagnosisInput, dict]:
+    """As `hidden_effect_drop`, with one or two effects at once (WORLD.md: a drop hides
+    none, one or two). The truth's ``sim`` is the simulator's parameters of the drop."""
     from annulus.physics.effects import EFFECTS, apply_effect
     from annulus.world.registry import model as lookup_model
 
@@ -99,24 +119,38 @@ def hidden_effect_drop(effect: str, size_frac: float, seed: int,
     p = BASE_ROLL_RPS[int(rng.integers(len(BASE_ROLL_RPS)))]
     sp = SimParams(m, p, float(rng.uniform(-0.15, -0.05)), alpha0_deg=float(rng.uniform(3, 6)),
                    phase0_deg=float(rng.uniform(0, 360)))
-    e = EFFECTS[effect]
-    params = {}
-    for k, par in e.params.items():
-        if par.size:
-            params[k] = par.lo + size_frac * (par.hi - par.lo)
-        elif k == "camera_index":
-            params[k] = float(rng.integers(4))
-        else:
-            params[k] = float(rng.uniform(par.lo, par.hi))
-    render = {}
-    if effect == "light_offset":
-        render = {"light_offset_in": params["offset_in"], "light_az_deg": params["az_deg"]}
-    elif effect == "camera_pose_error":
-        render = {"pose_error_deg": params["deg"], "pose_az_deg": params["az_deg"],
-                  "pose_camera": int(params["camera_index"])}
-    elif e.kind == "sim":
+    render, allp, sims = {}, {}, []
+    for effect, size_frac in zip(effects, size_fracs):
+        if effect == "none":
+            continue
+        e = EFFECTS[effect]
+        params = {}
+        for k, par in e.params.items():
+            if par.size:
+                params[k] = par.lo + size_frac * (par.hi - par.lo)
+            elif k == "camera_index":
+                params[k] = float(rng.integers(4))
+            else:
+                params[k] = float(rng.uniform(par.lo, par.hi))
+        allp[effect] = params
+        if effect == "light_offset":
+            render.update(light_offset_in=params["offset_in"], light_az_deg=params["az_deg"])
+        elif effect == "camera_pose_error":
+            render.update(pose_error_deg=params["deg"], pose_az_deg=params["az_deg"],
+                          pose_camera=int(params["camera_index"]))
+        elif e.kind == "sim":
+            sims.append((effect, params))
+    noise_seed = int(rng.integers(2**31))
+    rate = float(rng.uniform(0.0, RELEASE_RATE_MAX))
+    sp = replace(sp, cone_deg=release_cone_deg(m, p, rate),
+                 cone_az_deg=float(rng.uniform(0, 360)))
+    # nonlinear_damping sets c2 from the drop's own coefficients: apply it last
+    for effect, params in sorted(sims, key=lambda x: x[0] == "nonlinear_damping"):
         sp = apply_effect(sp, effect, params)
-    inp = synthetic_input(sp, seed=int(rng.integers(2**31)), noise_deg=noise_deg, **render)
-    truth = {"effect": effect, "params": params, "model": m.id, "p_rps": p, "Cdyn": sp.Cdyn,
-             "noise_deg": noise_deg}
+    inp = synthetic_input(sp, seed=noise_seed, noise_deg=noise_deg, **render)
+    named = [e for e in effects if e != "none"]
+    truth = {"effect": named[0] if named else "none", "effects": named or ["none"],
+             "params": allp[named[0]] if named else {}, "all_params": allp, "model": m.id,
+             "p_rps": p, "Cdyn": sp.Cdyn, "noise_deg": noise_deg,
+             "release_rate_rad_s": rate, "sim": sp}
     return inp, truth

@@ -2,8 +2,8 @@
 
 The same machinery as `match.fit` (σ-weighted components of ξ, C_Lα under its Gaussian
 prior, Levenberg-Marquardt on forward-difference Jacobians, covariance scaled by s²τ), over
-the baseline's parameters (C_dyn, C_mα, C_Lα and the release tilt; the paper's baseline
-releases without coning) plus an extension's (`extensions`). A body-fixed line's parameters
+the baseline's parameters (C_dyn, C_mα, C_Lα, the release tilt and the release coning: every
+release leaves a small transverse rate, WORLD.md) plus an extension's (`extensions`). A body-fixed line's parameters
 enter linearly, so their Jacobian columns are exact and cost no simulation.
 
 The simulation steps 5 ms (`DT_S`): with the trajectory's cubic-Hermite interpolation the
@@ -28,7 +28,8 @@ from annulus.match.uncertainty import ar_time, integrated_time, safe_inverse
 from annulus.physics.sixdof import SimParams
 
 DT_S = 5.0e-3
-BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg")
+RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
+BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
 CLALPHA_SIGMA = 0.1   # as match.fit.CLALPHA_PRIOR_SIGMA
 
 
@@ -46,6 +47,7 @@ class XiFit:
     converged: bool
     resid_deg: np.ndarray  # complex residual ξ_obs - ξ_model per sample
     cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
+    cov: np.ndarray | None = None   # covariance of `free`, in that order
 
     @property
     def cdyn(self) -> tuple[float, float]:
@@ -169,7 +171,20 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     resid = (r[:half] + 1j * r[half:]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
     return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid, cond)
+                 bool(sol.success), resid, cond, cov)
+
+
+def k1_at(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_s: float = 2.0
+          ) -> float:
+    """The fast (K1) mode's amplitude (deg) at t_s of the model `theta`: the part of ξ its
+    release coning adds (the coning leaves the slow mode's release as it is), averaged over
+    +-0.2 s."""
+    t = np.linspace(t_s - 0.2, t_s + 0.2, 41)
+    if math.hypot(theta.get("cone_x_deg", 0.0), theta.get("cone_y_deg", 0.0)) < 1e-7:
+        return 0.0
+    a = model_xi(inp, theta, ext, t=t)
+    b = model_xi(inp, dict(theta, cone_x_deg=0.0, cone_y_deg=0.0), ext, t=t)
+    return float(np.mean(np.abs(a - b)))
 
 
 def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> float:
