@@ -7,19 +7,28 @@ cameras' measurement noise (annulus.diagnose.synthetic). The diagnosis sees only
 Prints the confusion matrix, the accuracy, false alarms on `none`, and for correct names the
 extended model's RMS over the noise and the recovered size's error.
 
+With ``--pairs``: every unordered pair of the single-drop effects (magnus aside), each at a
+size drawn within its range, for each seed; a pair is named right when `named_causes` holds
+both (either order). The single effects at the three sizes and clean drops (`none`, every
+release with a transverse rate drawn up to 0.04 rad/s) run alongside. Prints the pairs'
+confusion (what each pair was named), the share right, the singles' accuracy and the false
+alarms; ``--markdown`` prints the pairs' table for docs/diagnosis.md.
+
     python benchmarks/diagnosis_confusion.py [--seeds 3] [--workers 2]
+    python benchmarks/diagnosis_confusion.py --pairs [--seeds 3] [--workers 2] [--markdown]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from annulus.diagnose import diagnose
-from annulus.diagnose.synthetic import hidden_effect_drop
+from annulus.diagnose.synthetic import hidden_effect_drop, hidden_effects_drop
 from annulus.physics.effects import EFFECTS
 
 SIZES = (0.0, 0.5, 1.0)
@@ -31,7 +40,8 @@ def one(job):
     t0 = time.perf_counter()
     d = diagnose(inp)
     dt = time.perf_counter() - t0
-    out = {"effect": effect, "size": size, "seed": seed, "named": d.named_cause, "s": dt}
+    named = "+".join(d.named_causes) or "none"
+    out = {"effect": effect, "size": size, "seed": seed, "named": named, "s": dt}
     if d.extended is not None and d.named_cause == effect:
         sp = EFFECTS[effect].size_param
         got = d.extended.size.get(sp)
@@ -43,12 +53,69 @@ def one(job):
     return out
 
 
+def one_pair(job):
+    pair, seed = job
+    rng = np.random.default_rng(seed)
+    fracs = tuple(float(x) for x in rng.uniform(0, 1, len(pair)))
+    inp, truth = hidden_effects_drop(pair, fracs, seed)
+    t0 = time.perf_counter()
+    d = diagnose(inp)
+    out = {"pair": pair, "seed": seed, "fracs": fracs, "named": tuple(d.named_causes),
+           "s": time.perf_counter() - t0, "C_dyn": truth["Cdyn"]}
+    if d.extended is not None and d.extended.fit is not None:
+        out["C_dyn_fit"], out["C_dyn_sigma"] = d.extended.fit.cdyn
+    return out
+
+
+def pairs_main(a) -> None:
+    effects = [e for e in a.effects.split(",") if e != "none"]
+    pairs = list(itertools.combinations(effects, 2))
+    jobs = [(p, 50000 + 100 * i + k) for i, p in enumerate(pairs) for k in range(a.seeds)]
+    singles = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects + ["none"])
+               for j, s in enumerate(SIZES) for k in range(a.seeds)] if a.singles else []
+    with ProcessPoolExecutor(a.workers) as ex:
+        res = list(ex.map(one_pair, jobs, chunksize=1))
+        sres = list(ex.map(one, singles, chunksize=1))
+    right = [set(r["named"]) == set(r["pair"]) for r in res]
+    either = [bool(set(r["named"]) & set(r["pair"])) for r in res]
+    rows = []
+    for p in pairs:
+        rr = [r for r in res if r["pair"] == p]
+        got = ["+".join(r["named"]) or "none" for r in rr]
+        rows.append((p, sum(set(r["named"]) == set(p) for r in rr), len(rr), got))
+    if a.markdown:
+        print("| pair | right | named (each seed) |\n|---|---|---|")
+        for p, k, n, got in rows:
+            print(f"| {p[0]} + {p[1]} | {k}/{n} | {', '.join(got)} |")
+    else:
+        for p, k, n, got in rows:
+            print(f"{p[0] + ' + ' + p[1]:<42}{k}/{n}  {', '.join(got)}")
+    print(f"\npairs named right (both, either order): {np.mean(right):.1%} "
+          f"({sum(right)}/{len(right)}); at least one of the two: {np.mean(either):.1%}")
+    if sres:
+        ok = [r["named"] == r["effect"] for r in sres if r["effect"] != "none"]
+        none = [r for r in sres if r["effect"] == "none"]
+        print(f"singles named right: {np.mean(ok):.1%} ({sum(ok)}/{len(ok)}); false alarms "
+              f"on clean drops: {sum(r['named'] != 'none' for r in none)}/{len(none)}")
+        for r in sres:
+            if r["named"] != r["effect"]:
+                print(f"  wrong single: {r['effect']} size {r['size']} seed {r['seed']} -> "
+                      f"{r['named']}")
+    print(f"median diagnosis time {np.median([r['s'] for r in res + sres]):.1f} s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--effects", default=",".join(k for k in EFFECTS if k != "magnus"))
+    ap.add_argument("--pairs", action="store_true")
+    ap.add_argument("--no-singles", dest="singles", action="store_false")
+    ap.add_argument("--markdown", action="store_true")
     a = ap.parse_args()
+    if a.pairs:
+        pairs_main(a)
+        return
     effects = a.effects.split(",")
     jobs = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects)
             for j, s in enumerate(SIZES) for k in range(a.seeds)]

@@ -108,3 +108,83 @@ def test_campaign_magnus(cmpa):
         assert abs(c["extended"]["C_dyn"] + 0.10) <= 0.005
         # the baseline's apparent C_dyn shifts by >= 0.03 between 1.3 and 2.6 rps
         assert abs(c["cdyn_vs_roll"]["slope_per_rps"]) * 1.31 >= 0.03
+
+
+# --- two causes, the release as baseline, the limit cycle (issue 15) ---
+
+PAIRS = [("aero_trim", "light_offset"), ("air_current", "camera_pose_error"),
+         ("mass_asymmetry", "roll_decay"), ("nutation", "nonlinear_static")]
+
+
+def _drop(effects, k):
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    rng = np.random.default_rng(104729 * k + 31 * len(effects))
+    fracs = tuple(float(x) for x in rng.uniform(0, 1, len(effects)))
+    return hidden_effects_drop(effects, fracs, int(rng.integers(1 << 30)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pair", PAIRS)
+def test_two_hidden_effects_are_named(pair):
+    inp, truth = _drop(pair, 1)
+    d = diagnose(inp)
+    assert set(d.named_causes) == set(pair), d.evidence
+    j = json.loads(json.dumps(d.to_json()))
+    assert j["named_cause"] == j["named_causes"][0] == d.named_causes[0]
+    assert len(j["steps"]) == 2 and all(s["delta_bic"] >= 10 and s["held_out_ratio"] < 0.97
+                                        for s in j["steps"])
+    assert set(j["extended"]["effects"]) == set(pair)
+    assert all(math.isfinite(s["C_dyn"]) for s in j["steps"])
+    for e in pair:
+        sp = EFFECTS[e].size_param
+        got = j["extended"]["params"][e][sp]
+        want = truth["all_params"][e][sp]
+        assert abs(got / want - 1) <= 0.25, (e, got, want)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_clean_drop_with_release_rate_is_none(k):
+    # every release leaves a transverse rate up to 0.04 rad/s: the baseline's, no cause
+    inp, truth = _drop(("none",), k)
+    assert 0 < truth["release_rate_rad_s"] <= 0.04
+    d = diagnose(inp)
+    j = json.loads(json.dumps(d.to_json()))
+    assert d.named_causes == () and j["named_causes"] == ["none"], d.evidence
+    assert j["named_cause"] == "none" and j["extended"] is None and j["limit_cycle"] is None
+    rel = j["baseline"]["release"]
+    assert rel["K1_deg_at_2s"] < 0.3 and rel["transverse_rate_rad_s"] < 0.1
+
+
+@pytest.mark.slow
+def test_limit_cycle_against_the_truth_run_on():
+    from annulus.diagnose.limit import settled_amplitude_deg
+
+    inp, truth = _drop(("nonlinear_damping",), 4)
+    d = diagnose(inp)
+    assert d.named_causes[0] == "nonlinear_damping", d.evidence
+    lc = json.loads(json.dumps(d.to_json()))["limit_cycle"]
+    want = settled_amplitude_deg(truth["sim"])      # the truth model run on at terminal speed
+    assert 8 * 0.9 <= want <= 15 * 1.05
+    assert abs(lc["amplitude_deg"] / want - 1) <= 0.15, (lc, want)
+    assert abs(lc["amplitude_deg_6dof"] / want - 1) <= 0.15, (lc, want)
+    assert 0 < lc["sigma_deg"] < 0.15 * want and isinstance(lc["reached"], bool)
+
+
+def test_short_drop_without_forcing_line_is_none():
+    # 0.6 s of data: no line in the forcing band to start periodic_forcing from
+    sp = SimParams(model("model3"), 1.3, -0.1, alpha0_deg=4.0, phase0_deg=30.0)
+    d = diagnose(synthetic_input(sp, seed=4, t0_s=7.9, t_four_s=7.9))
+    assert d.named_cause == "none" and any("periodic_forcing" in n for n in d.notes)
+    assert json.loads(json.dumps(d.to_json()))["named_causes"] == ["none"]
+
+
+def test_camera_held_out_is_a_real_check():
+    from annulus.diagnose.channels import camera_check
+
+    sp = SimParams(model("model1"), 1.3, -0.1, alpha0_deg=4.0, phase0_deg=30.0)
+    bad = camera_check(synthetic_input(sp, seed=5, pose_error_deg=0.8, pose_az_deg=70.0,
+                                       pose_camera=2))
+    clean = camera_check(synthetic_input(sp, seed=5))
+    assert bad.held_out_ratio < 0.5 and clean.held_out_ratio > 0.9

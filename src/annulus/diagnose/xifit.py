@@ -164,7 +164,8 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         ia, ic = free.index("CLalpha"), free.index("Cdyn")
         keep = [i for i in range(len(free)) if i != ia]
         cc = safe_inverse(info[np.ix_(keep, keep)])
-        slope = float(cov[ic, ia] / cov[ia, ia]) if cov[ia, ia] > 0 else 0.0
+        ok = np.isfinite(cov[ic, ia]) and np.isfinite(cov[ia, ia]) and cov[ia, ia] > 0
+        slope = float(cov[ic, ia] / cov[ia, ia]) if ok else 0.0
         cond = (th["Cdyn"] + slope * (prior[0] - th["CLalpha"]),
                 float(math.sqrt(max(cc[keep.index(ic), keep.index(ic)], 0.0))))
     sig = prob.sub.sigma_deg
