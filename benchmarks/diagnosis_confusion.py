@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -71,11 +72,19 @@ def pairs_main(a) -> None:
     effects = [e for e in a.effects.split(",") if e != "none"]
     pairs = list(itertools.combinations(effects, 2))
     jobs = [(p, 50000 + 100 * i + k) for i, p in enumerate(pairs) for k in range(a.seeds)]
+    ns = a.single_seeds if a.single_seeds is not None else a.seeds
     singles = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects + ["none"])
-               for j, s in enumerate(SIZES) for k in range(a.seeds)] if a.singles else []
+               for j, s in enumerate(SIZES) for k in range(ns)] if a.singles else []
     with ProcessPoolExecutor(a.workers) as ex:
-        res = list(ex.map(one_pair, jobs, chunksize=1))
-        sres = list(ex.map(one, singles, chunksize=1))
+        res, sres = [], []
+        for r in ex.map(one_pair, jobs, chunksize=1):
+            res.append(r)
+            print(f"  {'+'.join(r['pair'])} seed {r['seed']} -> {'+'.join(r['named']) or 'none'}",
+                  file=sys.stderr, flush=True)
+        for r in ex.map(one, singles, chunksize=1):
+            sres.append(r)
+            print(f"  {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}",
+                  file=sys.stderr, flush=True)
     right = [set(r["named"]) == set(r["pair"]) for r in res]
     either = [bool(set(r["named"]) & set(r["pair"])) for r in res]
     rows = []
@@ -111,6 +120,7 @@ def main() -> None:
     ap.add_argument("--effects", default=",".join(k for k in EFFECTS if k != "magnus"))
     ap.add_argument("--pairs", action="store_true")
     ap.add_argument("--no-singles", dest="singles", action="store_false")
+    ap.add_argument("--single-seeds", type=int, default=None)
     ap.add_argument("--markdown", action="store_true")
     a = ap.parse_args()
     if a.pairs:

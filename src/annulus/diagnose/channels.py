@@ -186,11 +186,11 @@ def camera_held_out(inp: DiagnosisInput, cam: str, frac: float = 0.6) -> float:
         tc, x = tilts[c]
         inside = (t >= tc[0]) & (t <= tc[-1])
         v = np.interp(t, tc, x.real) + 1j * np.interp(t, tc, x.imag)
-        return np.where(inside, v, np.nan + 0j)
+        return np.where(inside, v, complex(np.nan, np.nan))
 
     others = np.stack([at(c) for c in tilts if c != cam])
     seen = np.isfinite(others.real).any(axis=0)
-    ref = np.full(len(t), np.nan + 0j)
+    ref = np.full(len(t), complex(np.nan, np.nan))
     if seen.any():
         o = others[:, seen]
         ref[seen] = np.nanmedian(o.real, axis=0) + 1j * np.nanmedian(o.imag, axis=0)

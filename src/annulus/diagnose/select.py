@@ -28,7 +28,7 @@ At most `MAX_CAUSES` are named; otherwise the cause is ``none``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -36,7 +36,7 @@ from annulus.diagnose import channels, residuals
 from annulus.diagnose.channels import ChannelFit, delta_bic
 from annulus.diagnose.extensions import EXTENSIONS, combine, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
-from annulus.diagnose.starts import forcing_start, nutation_start
+from annulus.diagnose.starts import F_RANGE_HZ, forcing_start, nutation_start
 from annulus.diagnose.xifit import BASE, RELEASE, XiFit, fit_xi, k1_at, predict_late, sim_of
 from annulus.match.start import start_values
 from annulus.physics.sixdof import simulate
@@ -53,6 +53,7 @@ SHARED_SIGNATURE = (frozenset({"light_offset", "aero_trim"}),
                     frozenset({"air_current", "camera_pose_error"}),
                     frozenset({"nonlinear_damping", "periodic_forcing"}))
 NONE = EXTENSIONS["none"]
+LIGHT = EXTENSIONS["light_offset"]
 
 
 @dataclass(frozen=True)
@@ -264,6 +265,11 @@ def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], 
             continue
         if ext.channel != "camera" and f is None:
             continue
+        if name == "roll_decay" and not s.size["fraction"] > 0:
+            continue    # roll damping slows the roll: a rising p is not it
+        if name == "periodic_forcing" and not F_RANGE_HZ[0] <= f.theta["force_hz"] \
+                <= F_RANGE_HZ[1]:
+            continue    # a forcing gone to zero frequency is a steady tilt, not a forcing
         dbx = delta_bic(ref.chi2, f.chi2, ref.n, tau, _k_xi(name, f)) if f else 0.0
         total = dbx + (s.delta_bic if s is not None else 0.0)
         sp = sim_of(inp, f.theta, f.ext, t_end) if f else None
@@ -326,14 +332,7 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     executor) the candidates' fits run on it; the result is the same."""
     d = inp.data
     notes: list[str] = []
-    th0 = start_values(d, inp.model.CLalpha, nutation=False)
-    th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
-    b0 = fit_xi(inp, th0, NONE, hold=RELEASE)          # released without coning (the paper's)
-    # the baseline: the release coning fitted with the tilt, from none and from the two
-    # modes' superposition
-    tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
-             _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
-    base = min((f() for f in tries), key=lambda f: f.chi2)
+    b0, base = _baseline(inp, pool)
     # the motion's candidates first, the costliest first (as measured on drop 16), so the
     # pool works while the side channels are fitted here and no long fit comes last
     xi = sorted((n for n, e in EXTENSIONS.items() if e.channel == "xi" and n != "none"),
@@ -361,12 +360,16 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     if c1 is not None:
         before = b0 if c1.effect == "nutation" else base
         steps.append(Step(c1, before, held, _separable(c1, cands)))
-        rest, m1 = _second_round(inp, c1, base, b0, cands, side, pool)
-        second = rest
+        rest, m1, inp2, line = _second_round(inp, c1, base, b0, cands, side, pool)
         refs2 = {c.effect: m1 for c in rest}
         if any(c.effect == "nutation" for c in rest):
-            refs2["nutation"] = _no_cone(inp, m1)
-        c2, held2 = _pick(inp, rest, lambda c: refs2.get(c.effect, m1), pool)
+            refs2["nutation"] = _no_cone(inp2, m1)
+        c2, held2 = _pick(inp2, rest, lambda c: refs2.get(c.effect, m1), pool)
+        if line is not None:   # back to models of the drop with the light's line
+            rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
+            c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
+            m1 = _with_light(m1, line)
+        second = rest
         if c2 is not None:
             steps.append(Step(c2, m1, held2, _separable(c2, rest)))
         elif rest and rest[0].delta_bic >= BIC_MIN:
@@ -411,45 +414,82 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                      named, tuple(steps), tuple(second), rel, lc, tuple(notes))
 
 
+def _baseline(inp: DiagnosisInput, pool=None) -> tuple[XiFit, XiFit]:
+    """The release without coning (the paper's) and the baseline, the release coning fitted
+    with the tilt from none and from the two modes' superposition."""
+    th0 = start_values(inp.data, inp.model.CLalpha, nutation=False)
+    th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
+    b0 = fit_xi(inp, th0, NONE, hold=RELEASE)
+    tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
+             _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
+    return b0, min((f() for f in tries), key=lambda f: f.chi2)
+
+
+def _without_light(inp: DiagnosisInput, line: dict[str, float]) -> DiagnosisInput:
+    """The drop with the light's line (as light minus ellipse measures it) taken out of the
+    fused ξ."""
+    from annulus.diagnose.xifit import _line_basis
+
+    g = _line_basis(inp, np.arange(inp.data.n))
+    xi = inp.data.xi_deg - complex(line["line_x_deg"], line["line_y_deg"]) * g
+    return replace(inp, data=replace(inp.data, xi_deg=xi))
+
+
+def _with_light(f: XiFit | None, line: dict[str, float]) -> XiFit | None:
+    """A fit to the drop without the light's line, as the model of the drop with it."""
+    if f is None:
+        return None
+    ext = LIGHT if f.ext.effect == "none" else combine(LIGHT, f.ext)
+    return replace(f, ext=ext, theta=dict(f.theta, **line))
+
+
 def _no_cone(inp: DiagnosisInput, m: XiFit) -> XiFit:
     return fit_xi(inp, dict(m.theta, cone_x_deg=0.0, cone_y_deg=0.0), m.ext,
                   hold=tuple(set(_hold_of(m)) | set(RELEASE)))
 
 
 def _second_round(inp, c1: Candidate, base: XiFit, b0: XiFit, cands: list[Candidate],
-                  side: dict, pool) -> tuple[list[Candidate], XiFit]:
-    """Every remaining extension on top of the first cause: the candidates, best first, and
-    the one-cause model they extend."""
+                  side: dict, pool):
+    """Every remaining extension on top of the first cause: the candidates, best first, the
+    one-cause model they extend, the drop they are weighed on and the light's line taken
+    out of it (None: the drop as it is)."""
     if c1.effect in ("nutation", "camera_pose_error"):
         # the one-cause model is the baseline's (its coning, or the fused track as it is):
         # the first round already weighed the others against it
         rest = [c for c in cands if c.effect != c1.effect]
-        return rest, base
-    light = "light_offset" in (c1.effect,) and side.get("optics") is not None
-    m1 = c1.fit
-    if light:
-        # the light's line in ξ fixed by the side channel, so a trim's line is left to it
-        m1 = fit_xi(inp, dict(c1.fit.theta, **_line_of(side)), c1.fit.ext,
-                    hold=tuple(set(_hold_of(c1.fit)) | set(LINE)))
+        return rest, base, inp, None
+    if c1.effect == "light_offset" and side.get("optics") is not None:
+        # the light's line in ξ as the side channel measures it taken out of the data, so a
+        # trim's or a mass tilt's line is left to them: the rest is weighed on that drop
+        line = _line_of(side)
+        inp2 = _without_light(inp, line)
+        m1 = _baseline(inp2, pool)[1]
+        return _on_top(inp2, None, m1, side, pool, ("light_offset",)), m1, inp2, line
+    return _on_top(inp, c1.effect, c1.fit, side, pool, (c1.effect,)), c1.fit, inp, None
+
+
+def _on_top(inp, first: str | None, m1: XiFit, side: dict, pool, skip: tuple[str, ...]
+            ) -> list[Candidate]:
+    """The candidates fitted on top of the model `m1` (of `first`, None: the baseline's)."""
+    skip = ("none", "nutation") + skip
     names = [n for n in EXTENSIONS
-             if n not in ("none", "nutation", c1.effect)
+             if n not in skip
              and (EXTENSIONS[n].channel == "xi" or (EXTENSIONS[n].channel in ("p", "optics")
                                                     and side.get(EXTENSIONS[n].channel)))]
     names.sort(key=lambda n: (n not in COSTLY, COSTLY.index(n) if n in COSTLY else 0))
     todo = {}
     for n in names:
-        line = _line_of(side) if (n == "light_offset" or light) \
-            and side.get("optics") is not None else None
-        todo[n] = _submit(pool, _fit_on, inp, n, m1, side["p"], c1.effect, line)
+        line = _line_of(side) if n == "light_offset" and side.get("optics") is not None \
+            else None
+        todo[n] = _submit(pool, _fit_on, inp, n, m1, side["p"], first, line)
     fits = {n: f() for n, f in todo.items()}
-    rest = _candidates(inp, m1, fits, side,
-                       [n for n in EXTENSIONS if n not in ("none", "nutation", c1.effect)])
+    rest = _candidates(inp, m1, fits, side, [n for n in EXTENSIONS if n not in skip])
     if k1_at(inp, m1.theta, m1.ext) >= K1_MIN_DEG:
         nut = _nutation(inp, m1, _no_cone(inp, m1))
         if nut is not None:
             rest.append(nut)
     rest.sort(key=lambda c: -c.delta_bic)
-    return rest, m1
+    return rest
 
 
 def _extended(inp: DiagnosisInput, steps: list[Step], side: dict) -> Candidate:
@@ -499,8 +539,13 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
     ways = [(way, np.flatnonzero(fit_sel), np.flatnonzero(test_sel)) for way, fit_sel, test_sel
             in (("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
                 ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span))]
-    fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=_hold_of(ref)),
-             _submit(pool, fit_xi, inp, c.fit.theta, c.fit.ext, fs, hold=_hold_of(c.fit)))
+    # the release coning is held at the whole drop's fit (the release state, fitted once),
+    # unless the coning is the cause on trial
+    rel = () if c.effect == "nutation" else RELEASE
+    h_ref = tuple(set(_hold_of(ref)) | set(rel))
+    h_c = tuple(set(_hold_of(c.fit)) | set(rel))
+    fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=h_ref),
+             _submit(pool, fit_xi, inp, c.fit.theta, c.fit.ext, fs, hold=h_c))
             for _, fs, _ in ways]
     for (way, _, ts), (b_e, e_e) in zip(ways, fits):
         b_e, e_e = b_e(), e_e()
