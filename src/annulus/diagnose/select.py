@@ -236,7 +236,21 @@ def _fit_on(inp: DiagnosisInput, name: str, ref: XiFit, roll, first: str | None 
         # the model extended is a point of every extension (its parameters neutral): a
         # special start that ends worse has found a local minimum
         f = min(f, fit_xi(inp, plain, ext, hold=hold), key=lambda x: x.chi2)
+    if not _plausible(inp, f):
+        # the model it extends (fitted without this effect) sent C_malpha astray: start the
+        # coefficients afresh from the precession rate
+        sv = start_values(inp.data, inp.model.CLalpha, nutation=False)
+        th2 = dict(th, **{k: sv[k] for k in ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg",
+                                              "alpha0_y_deg")}, cone_x_deg=0.0, cone_y_deg=0.0)
+        f = min(f, fit_xi(inp, th2, ext, hold=hold), key=lambda x: x.chi2)
     return f
+
+
+def _plausible(inp: DiagnosisInput, f: XiFit) -> bool:
+    """C_malpha within a factor 1.5 of the table's (WORLD.md: within 10%, its nonlinear
+    part 20-40% at 15 deg): beyond that the fit is in a wrong minimum."""
+    r = f.theta["Cmalpha"] / inp.model.Cmalpha
+    return 1 / 1.5 <= r <= 1.5
 
 
 def _submit(pool, fn, *args, **kw):
@@ -422,7 +436,10 @@ def _baseline(inp: DiagnosisInput, pool=None) -> tuple[XiFit, XiFit]:
     b0 = fit_xi(inp, th0, NONE, hold=RELEASE)
     tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
              _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
-    return b0, min((f() for f in tries), key=lambda f: f.chi2)
+    fits = [f() for f in tries]
+    # a wrong minimum (C_malpha astray) only where no start finds a right one
+    fits = [f for f in fits if _plausible(inp, f)] or fits
+    return b0, min(fits, key=lambda f: f.chi2)
 
 
 def _without_light(inp: DiagnosisInput, line: dict[str, float]) -> DiagnosisInput:
