@@ -126,11 +126,19 @@ def _drop(effects, k):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("pair", PAIRS)
-def test_two_hidden_effects_are_named(pair):
+def test_two_hidden_effects_are_named(pair, tmp_path):
+    from annulus.cache.diagnosis import restore, storable
+    from annulus.cache.store import StageCache
+
     inp, truth = _drop(pair, 1)
     d = diagnose(inp)
     assert set(d.named_causes) == set(pair), d.evidence
     j = json.loads(json.dumps(d.to_json()))
+    # the stage cache stores a two-cause diagnosis (its combined extension by name) whole
+    c = StageCache(tmp_path, log=lambda m: None)
+    c.put("diagnose", "k", storable(d))
+    back = restore(c.get("diagnose", "k"), inp)
+    assert json.loads(json.dumps(back.to_json())) == j
     assert j["named_cause"] == j["named_causes"][0] == d.named_causes[0]
     assert len(j["steps"]) == 2 and all(s["delta_bic"] >= 10 and s["held_out_ratio"] < 0.97
                                         for s in j["steps"])
