@@ -46,6 +46,7 @@ HELD_MAX = 0.97
 EARLY = 0.6
 K1_MIN_DEG = 1.0      # WORLD.md's nutation: K1 of 2-6 deg at 2 s; the release's: under 0.1
 MAX_CAUSES = 2
+FLOOR_SECOND = 1.1    # one-cause RMS over the noise floor below which no second motion cause
 COSTLY = ("periodic_forcing", "nonlinear_static", "nonlinear_damping", "mass_asymmetry")
 LINE = ("line_x_deg", "line_y_deg")
 # pairs of effects with one signature in ξ (docs/diagnosis.md)
@@ -378,7 +379,13 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
         refs2 = {c.effect: m1 for c in rest}
         if any(c.effect == "nutation" for c in rest):
             refs2["nutation"] = _no_cone(inp2, m1)
-        c2, held2 = _pick(inp2, rest, lambda c: refs2.get(c.effect, m1), pool)
+        floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
+        # a one-cause model already at the noise floor leaves nothing in the motion for a
+        # second cause to explain: only a side channel's evidence can name one then
+        at_floor = m1.rms_deg <= FLOOR_SECOND * floor
+        pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel
+                                         in ("xi", "release"))]
+        c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool)
         if line is not None:   # back to models of the drop with the light's line
             rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
             c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
@@ -386,6 +393,10 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
         second = rest
         if c2 is not None:
             steps.append(Step(c2, m1, held2, _separable(c2, rest)))
+        elif at_floor and rest and rest[0].delta_bic >= BIC_MIN and pool2[:1] != rest[:1]:
+            notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                         f"{rest[0].delta_bic:.1f}) not named: the one-cause model is at the "
+                         f"noise floor ({m1.rms_deg / floor:.2f} of it)")
         elif rest and rest[0].delta_bic >= BIC_MIN:
             notes.append(f"second candidate {rest[0].effect} (delta BIC "
                          f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
