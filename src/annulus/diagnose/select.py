@@ -383,8 +383,8 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
         # a one-cause model already at the noise floor leaves nothing in the motion for a
         # second cause to explain: only a side channel's evidence can name one then
         at_floor = m1.rms_deg <= FLOOR_SECOND * floor
-        pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel
-                                         in ("xi", "release"))]
+        # (the release coning's nutation is weighed within the one-cause model itself)
+        pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel == "xi")]
         c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool)
         if line is not None:   # back to models of the drop with the light's line
             rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
