@@ -179,7 +179,7 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
     from annulus.cli.drop import _speed
     from annulus.diagnose.inputs import from_fused
     from annulus.footage.manifest import read_manifest
-    from annulus.match import DropData
+    from annulus.match.forward import drop_data
     from annulus.report.drop import diagnosis_document, fit_document, json_text
     from annulus.report.verdict import of_results
 
@@ -204,7 +204,7 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
             shutil.copytree(first_run / ".cache" / part, cache / part)
         st = DropStages(cache, workers=2, progress=False, pool=pool)
         fd = st.fuse(mf)
-        data = DropData.from_track(fd.table, m.model)
+        data = drop_data(fd, m.model, m.density_slug_ft3)   # as annulus-drop makes it
         st.prefetch_fit(data, profile=True)
         diag = st.diagnose(from_fused(fd, m.model), speed_fps=_speed(fd.table, m.model))
         fit = st.fit(data, profile=True)
@@ -244,7 +244,7 @@ def test_campaign_of_two_drops(first_run, short_drop, tmp_path, counted):
     assert rows["drop26"]["p_rps"] == pytest.approx(2.61, abs=0.05)
     camp = doc["campaigns"]["model3"]
     assert camp["drops"] == ["drop16", "drop26"] and camp["campaign_fit"] is not None
-    assert set(camp["campaign_fit"]["params"]) == {"C_dyn", "C_malpha", "C_Lalpha"}
+    assert set(camp["campaign_fit"]["params"]) == {"C_dyn", "C_malpha", "C_Lalpha", "C_D"}
     assert doc["named_cause"] in ("magnus", "none")
     assert doc["named_cause"] == camp["diagnosis"]["named_cause"]
     assert {"cdyn_vs_roll", "gain", "evidence"} <= set(camp["diagnosis"])

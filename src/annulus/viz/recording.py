@@ -385,12 +385,15 @@ def save(rec: rr.RecordingStream, path: str | Path, blueprint: rrb.Blueprint | N
     import tempfile
     import weakref
 
+    from annulus.footage.atomic import _umask
+
     path = Path(path)
     if path.exists() and not path.is_file():  # /dev/null and the like: written directly
         target, tmp = None, path
     else:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.fchmod(fd, 0o666 & ~_umask())   # as open() would make it, not mkstemp's 0600
         os.close(fd)
         target, tmp = path, Path(name)
 
