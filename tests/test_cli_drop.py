@@ -216,7 +216,7 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
         assert json_text(doc) == (first_run / "diagnosis.json").read_text(), pool
         if pool:
             assert submitted.count("fit_drop") == 1, submitted
-            assert submitted.count("_fit_extension") >= 8, submitted
+            assert submitted.count("_fit_on") >= 8, submitted
             submitted.clear()
     assert submitted == []
 
