@@ -25,8 +25,8 @@ MIN_BIAS_DEG = 0.15
 MIN_SIGNIFICANCE = 5.0
 BLOCK_S = 0.5
 REJECT_SIGMA = 4.0
-# the least a camera's stated sigmas are scaled by in `hat_variances` (k^2): the frame-to-frame
-# scatter they come from can overstate an error whose frames are anti-correlated
+# the least a camera's stated sigmas are scaled by in `hat_variances` (k^2): their
+# frame-to-frame scatter is a floor (a block's pair differences are too few to go below it)
 K2_MIN = 1.0
 
 

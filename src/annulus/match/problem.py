@@ -41,10 +41,6 @@ class Problem:
         elif isinstance(self.prior, tuple):
             self.prior = {"CLalpha": self.prior}
 
-    @property
-    def has_prior(self) -> bool:
-        return any(k in self.free for k in self.prior)
-
     def _priored(self) -> list[str]:
         return [k for k in self.free if k in self.prior]
 
