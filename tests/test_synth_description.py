@@ -1,8 +1,11 @@
 """The drop description: defaults, the SimParams it gives, and errors that name the field."""
 
+import math
+
 import pytest
 
 from annulus.errors import InputError
+from annulus.physics.sixdof import initial_state
 from annulus.synth.description import description_dict, description_from_dict, load_description
 
 BASE = {"drop": {"id": "d", "model": "model3", "roll_rps": 1.32, "seed": 16},
@@ -41,6 +44,19 @@ def test_demo_drop16():
     assert description_dict(d)["effect"]["params"]["freq_hz"] == d.params["freq_hz"]
 
 
+@pytest.mark.parametrize("rate", [0.0, 0.01, 0.04])
+def test_release_transverse_rate(rate):
+    # WORLD.md's release wobble: the body's transverse rate at t = 0 is the one described
+    d = description_from_dict(_with(release={"transverse_rate_rad_s": rate,
+                                             "transverse_az_deg": 70.0}))
+    y = initial_state(d.sim_params())
+    w = y[10:13]  # body rates (p, q, r), rad/s
+    assert math.hypot(w[1], w[2]) == pytest.approx(rate, rel=1e-9, abs=1e-12)
+    assert w[0] == pytest.approx(2 * math.pi * 1.32, rel=1e-9)
+    back = description_from_dict(description_dict(d))
+    assert back.sim_params() == d.sim_params()
+
+
 @pytest.mark.parametrize("tables,field", [
     ({"drop": {"model": "model9"}}, "drop.model"),
     ({"drop": {"seed": -1}}, "drop.seed"),
@@ -52,6 +68,7 @@ def test_demo_drop16():
     ({"film": {"bit_depth": 12}}, "film.bit_depth"),
     ({"film": {"defects": "some"}}, "film.defects"),
     ({"release": {"alpha0_deg": 95}}, "release.alpha0_deg"),
+    ({"release": {"transverse_rate_rad_s": 0.05}}, "release.transverse_rate_rad_s"),
 ])
 def test_errors_name_the_field(tables, field):
     with pytest.raises(InputError) as e:

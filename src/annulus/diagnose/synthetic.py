@@ -24,7 +24,7 @@ from annulus.fuse.consensus import check_cameras
 from annulus.match.forward import DropData
 from annulus.match.synthetic import ar1_noise
 from annulus.physics.observables import observables
-from annulus.physics.sixdof import SimParams, simulate
+from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg, simulate
 
 TOPS = ("milliken6", "mitchel6", "milliken10", "mitchel10")
 
@@ -85,16 +85,6 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
 
 BASE_MODELS = ("model1", "model3", "cone70")
 BASE_ROLL_RPS = (1.3, 2.61)
-
-
-RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: every release leaves a transverse rate below this
-
-
-def release_cone_deg(model, p_rps: float, rate_rad_s: float) -> float:
-    """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
-    with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
-    return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
-                                  / (model.Ix_slug_ft2 * 2 * math.pi * p_rps)))
 
 
 def hidden_effect_drop(effect: str, size_frac: float, seed: int,

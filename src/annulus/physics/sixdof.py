@@ -38,6 +38,16 @@ _P = {"m": 0, "g": 1, "rho": 2, "A": 3, "d": 4, "CD": 5, "CLa": 6, "Cma": 7, "Cd
 _NP = 26
 
 
+RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: every release leaves a transverse rate below this
+
+
+def release_cone_deg(model: Model, p_rps: float, rate_rad_s: float) -> float:
+    """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
+    with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
+    return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
+                                  / (model.Ix_slug_ft2 * 2 * math.pi * p_rps)))
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Everything a simulated drop depends on. Angles in degrees, rates in rps."""

@@ -13,7 +13,8 @@ seed = 16
 nominal_roll_rps = 1.30   # optional: what the manifest's spin-up log says (default roll_rps)
 [coefficients]            # optional; Cdyn required, the rest default from the models table
 Cdyn = -0.10              #   (Cmalpha, CLalpha, CD)
-[release]                 # optional: alpha0_deg (default 4), phase0_deg, roll0_deg
+[release]                 # optional: alpha0_deg (default 4), phase0_deg, roll0_deg,
+                          #   transverse_rate_rad_s (0-0.04, default 0), transverse_az_deg
 [effect]                  # optional; default none
 name = "periodic_forcing"
 params = { cm = 0.005, freq_hz = 0.83 }
@@ -32,7 +33,7 @@ from pathlib import Path
 from annulus.errors import InputError
 from annulus.footage.manifest import drop_id
 from annulus.physics.effects import apply_effect, effect, resolve_params
-from annulus.physics.sixdof import SimParams
+from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg
 from annulus.synth.scene import SideLook
 from annulus.world.fields import Table, load_toml
 from annulus.world.limits import CD_RANGE, COEFF_MAX, ROLL_RPS_MAX
@@ -66,6 +67,10 @@ class DropDescription:
     alpha0_deg: float = 4.0
     phase0_deg: float = 0.0
     roll0_deg: float = 0.0
+    # WORLD.md: every release leaves a transverse rate (up to 0.04 rad/s); 0 here by default so
+    # a description says it, as pipelines/ do
+    release_rate_rad_s: float = 0.0
+    release_rate_az_deg: float = 0.0
     effect: str = "none"
     effect_params: tuple[tuple[str, float], ...] = ()  # resolved, defaults filled in
     film: Film = field(default_factory=Film)
@@ -86,7 +91,10 @@ class DropDescription:
         sp = SimParams(model=self.model, p_rps=self.roll_rps, Cdyn=self.Cdyn,
                        Cmalpha=self.Cmalpha, CLalpha=self.CLalpha, CD=self.CD,
                        alpha0_deg=self.alpha0_deg, phase0_deg=self.phase0_deg,
-                       roll0_deg=self.roll0_deg)
+                       roll0_deg=self.roll0_deg,
+                       cone_deg=release_cone_deg(self.model, self.roll_rps,
+                                                 self.release_rate_rad_s),
+                       cone_az_deg=self.release_rate_az_deg)
         if self.effect_kind == "sim":
             sp = apply_effect(sp, self.effect, self.params)
         return sp
@@ -151,7 +159,8 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
     if opt["CD"] is not None and not CD_RANGE[0] <= opt["CD"] <= CD_RANGE[1]:
         raise c.error("CD", f"must be within [{CD_RANGE[0]:g}, {CD_RANGE[1]:g}]")
     r = top.table("release", required=False) or Table({}, source, "release")
-    r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg"})
+    r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg", "transverse_rate_rad_s",
+               "transverse_az_deg"})
     name, params = _effect(top.table("effect", required=False))
     return DropDescription(
         id=drop_id(d), model=m, roll_rps=roll, seed=seed,
@@ -159,6 +168,8 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
         Cdyn=c.number("Cdyn", lo=-COEFF_MAX, hi=COEFF_MAX), **opt,
         alpha0_deg=r.number("alpha0_deg", 4.0, lo=0.0, hi=89.0),
         phase0_deg=r.number("phase0_deg", 0.0), roll0_deg=r.number("roll0_deg", 0.0),
+        release_rate_rad_s=r.number("transverse_rate_rad_s", 0.0, lo=0.0, hi=RELEASE_RATE_MAX),
+        release_rate_az_deg=r.number("transverse_az_deg", 0.0),
         effect=name, effect_params=params, film=_film(top.table("film", required=False)),
         source=str(source) if source is not None else None)
 
@@ -177,7 +188,9 @@ def description_dict(d: DropDescription) -> dict:
                if getattr(d, k) is not None})
     out["coefficients"] = co
     out["release"] = {"alpha0_deg": d.alpha0_deg, "phase0_deg": d.phase0_deg,
-                      "roll0_deg": d.roll0_deg}
+                      "roll0_deg": d.roll0_deg,
+                      "transverse_rate_rad_s": d.release_rate_rad_s,
+                      "transverse_az_deg": d.release_rate_az_deg}
     out["effect"] = {"name": d.effect, "params": dict(d.effect_params)}
     out["film"] = {"defects": d.film.defects, "bit_depth": d.film.bit_depth,
                    "motion_blur": d.film.motion_blur}
