@@ -1,43 +1,50 @@
-"""C_dyn and C_malpha from rendered clean drops, against the truth (issue 5's must-show).
+"""Aerodynamics and C_dyn from rendered drops, against the truth (issues 5 and 14).
 
     python benchmarks/match_rendered.py [--work /tmp/annulus-match-rendered]
-        [--drops model1_p065,model3_p132] [--workers 2] [--json results.json]
+        [--drops clean/model1_p065,offtable/model3_low] [--workers 2] [--json results.json]
 
 The drops are the descriptions in pipelines/clean/ (no effect, the models table's
-coefficients, the default random film defects): model1 at 0.65 and 1.30 rps, model3 at 1.32
-and 2.61 rps, cone70 at 1.32 rps, each with the paper's C_dyn for that drop. Each is rendered
-(all six cameras, several minutes) into WORK/<name>/ unless its manifest is there already,
-then tracked and fused (`fuse_drop`) and fitted (`fit_drop`, the default C_Lalpha prior: the
-models table's value, sigma 0.1).
+coefficients: model1 at 0.65 and 1.30 rps, model3 at 1.32 and 2.61 rps, cone70 at 1.32 rps)
+and pipelines/offtable/ (bodies off the table: model3 with C_Lalpha 27 % low, model1 27 %
+high, cone70 22 % low, C_D and C_malpha off too). Every release wobbles (0.01-0.04 rad/s).
+Each drop is rendered (all six cameras, several minutes) into WORK/<name>/ unless its
+manifest is there already, then tracked and fused (`fuse_drop`) and fitted as annulus-drop
+does (`drop_data`: the complex yaw, the c.g.'s swerve and the fall; C_D, C_Lalpha, C_malpha,
+C_dyn free under the table's weak priors).
 
-Per drop: the true C_dyn; the fitted C_dyn +- sigma, its error and whether the truth lies in
-the 2-sigma interval; C_dyn with C_Lalpha at the table's value (`cdyn_given_clalpha`) and its
-error (bar 0.005); the fitted C_Lalpha; C_malpha against the table's (bar 3 %); and pass or
-fail (`annulus.match.accuracy`).
+Per drop, against the truth: C_dyn +- sigma, its error and z; C_Lalpha, C_D and C_malpha
+errors in %; the fused speed's RMS error (t >= 1 s); pass or fail on issue 14's bars.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
 
+from annulus.footage.manifest import read_manifest
+from annulus.fuse.accuracy import compare
 from annulus.fuse.fuse import fuse_drop
-from annulus.match import DropData, fit_drop
-from annulus.match.accuracy import CDYN_TOL, CMALPHA_TOL, score
+from annulus.match.fit import fit_drop
+from annulus.match.forward import drop_data
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
 
 ROOT = Path(__file__).resolve().parents[1]
-CLEAN = ROOT / "pipelines" / "clean"
-DROPS = ["model1_p065", "model1_p130", "model3_p132", "model3_p261", "cone70_p132"]
+SETS = ("clean", "offtable")
+DROPS = [f"{s}/{p.stem}" for s in SETS for p in sorted((ROOT / "pipelines" / s).glob("*.toml"))]
+# issue 14's bars
+CDYN_TOL, CDYN_SIGMA_MAX, Z_MAX = 0.004, 0.005, 2.5
+PCT_TOL = {"CLalpha": 8.0, "CD": 1.5, "Cmalpha": 3.0}
+SPEED_RMS_PCT = 0.1
 
 
 def run_drop(name: str, work: Path, workers: int) -> dict:
-    desc = load_description(CLEAN / f"{name}.toml")
-    out = work / name
+    desc = load_description(ROOT / "pipelines" / f"{name}.toml")
+    out = work / name.replace("/", "_")
     if not (out / "manifest.toml").exists():
         t0 = time.time()
         render_drop(plan_drop(desc), out, workers=workers, progress=False)
@@ -45,16 +52,26 @@ def run_drop(name: str, work: Path, workers: int) -> dict:
     t0 = time.time()
     fd = fuse_drop(out / "manifest.toml", workers=workers)
     t1 = time.time()
-    fit = fit_drop(DropData.from_track(fd.table, desc.model))
+    m = read_manifest(out / "manifest.toml")
+    fit = fit_drop(drop_data(fd, desc.model, m.density_slug_ft3))
     t2 = time.time()
-    cma = desc.Cmalpha if desc.Cmalpha is not None else desc.model.Cmalpha
-    s = score(fit, desc.Cdyn, cma)
-    s.update(name=name, model=desc.model.id, roll_rps=desc.roll_rps,
-             fuse_s=round(t1 - t0, 1), fit_s=round(t2 - t1, 1),
-             cameras=list(fd.used["attitude"]), warnings=list(fit.warnings))
+    sp = desc.sim_params()
+    r = {"name": name, "model": desc.model.id, "p_rps": desc.roll_rps,
+         "fuse_s": round(t1 - t0, 1), "fit_s": round(t2 - t1, 1), "warnings": list(fit.warnings),
+         "cdyn_true": sp.Cdyn, "cdyn": fit.value("Cdyn"), "cdyn_sigma": fit.sigma("Cdyn")}
+    r["cdyn_err"] = r["cdyn"] - r["cdyn_true"]
+    r["cdyn_z"] = r["cdyn_err"] / r["cdyn_sigma"] if r["cdyn_sigma"] > 0 else math.inf
+    for k in PCT_TOL:
+        r[f"{k}_err_pct"] = 100 * (fit.value(k) / sp.coeff(k) - 1)
+    c = compare(fd, out / "truth", sp.coeff("Cmalpha"))
+    r["speed_rms_pct"] = c.get("speed_rms_err_pct", math.nan)
+    r["pass"] = bool(abs(r["cdyn_err"]) <= CDYN_TOL and r["cdyn_sigma"] <= CDYN_SIGMA_MAX
+                     and abs(r["cdyn_z"]) <= Z_MAX and fit.converged
+                     and all(abs(r[f"{k}_err_pct"]) <= v for k, v in PCT_TOL.items())
+                     and r["speed_rms_pct"] <= SPEED_RMS_PCT)
     print(f"{name}: tracked and fused in {t1 - t0:.0f} s, fitted in {t2 - t1:.1f} s",
           file=sys.stderr, flush=True)
-    return s
+    return r
 
 
 def _yn(b: bool) -> str:
@@ -62,21 +79,18 @@ def _yn(b: bool) -> str:
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"\nbars: |C_dyn(C_Lalpha = table) - truth| <= {CDYN_TOL}; truth within 2 sigma of "
-          f"the fitted C_dyn; |C_malpha / table - 1| <= {100 * CMALPHA_TOL:.0f} %")
-    head = (f"{'drop':12s} {'p rps':>6s} {'truth':>7s} {'fit C_dyn +- sigma':>19s} "
-            f"{'|err|':>7s} {'z':>6s} {'in 2s':>5s} {'C_dyn(table C_La)':>18s} {'|err|':>7s} "
-            f"{'C_Lalpha':>15s} {'C_malpha':>9s} {'err %':>7s} {'s2':>5s} {'tau':>5s} "
-            f"{'n':>4s}  result")
-    print(head)
+    print(f"\nbars: |C_dyn err| <= {CDYN_TOL}, sigma <= {CDYN_SIGMA_MAX}, |z| <= {Z_MAX}; "
+          + ", ".join(f"{k} within {v} %" for k, v in PCT_TOL.items())
+          + f"; fused speed RMS <= {SPEED_RMS_PCT} %")
+    print(f"{'drop':24s} {'p rps':>6s} {'truth':>7s} {'C_dyn +- sigma':>19s} {'err':>8s} "
+          f"{'z':>6s} {'C_La %':>7s} {'C_D %':>7s} {'C_ma %':>7s} {'speed %':>8s} "
+          f"{'fit s':>6s}  result")
     for r in rows:
-        print(f"{r['name']:12s} {r['p_rps']:6.3f} {r['cdyn_true']:+7.3f} "
-              f"{r['cdyn']:+9.4f} +- {r['cdyn_sigma']:.4f} {abs(r['cdyn_err']):7.4f} "
-              f"{r['cdyn_z']:+6.2f} {_yn(r['pass_2sigma']):>5s} "
-              f"{r['cdyn_cond']:+9.4f}+-{r['cdyn_cond_sigma']:.4f} "
-              f"{abs(r['cdyn_cond_err']):7.4f} {r['clalpha']:+7.3f}+-{r['clalpha_sigma']:.3f} "
-              f"{r['cmalpha']:+9.5f} {r['cmalpha_err_pct']:+7.2f} {r['s2']:5.2f} "
-              f"{r['tau']:5.1f} {r['n']:4d}  {'pass' if r['pass'] else 'FAIL'}")
+        print(f"{r['name']:24s} {r['p_rps']:6.3f} {r['cdyn_true']:+7.3f} "
+              f"{r['cdyn']:+9.4f} +- {r['cdyn_sigma']:.4f} {r['cdyn_err']:+8.4f} "
+              f"{r['cdyn_z']:+6.2f} {r['CLalpha_err_pct']:+7.2f} {r['CD_err_pct']:+7.2f} "
+              f"{r['Cmalpha_err_pct']:+7.2f} {r['speed_rms_pct']:8.4f} {r['fit_s']:6.1f}  "
+              f"{'pass' if r['pass'] else 'FAIL'}")
         for w in r["warnings"]:
             print(f"    warning: {w}")
     print(f"\n{sum(r['pass'] for r in rows)} of {len(rows)} drops pass")

@@ -55,7 +55,7 @@ class PaperQuantities:
         return d
 
 
-def _slope(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+def block_slope(x: np.ndarray, y: np.ndarray, t: np.ndarray) -> tuple[float, float]:
     """Least-squares slope of y on x and its error from block means of the residuals."""
     A = np.column_stack([np.ones_like(x), x - x.mean()])
     c, *_ = np.linalg.lstsq(A, y, rcond=None)
@@ -82,8 +82,8 @@ def paper_quantities(fused: pd.DataFrame, model: Model, density: float, t_from: 
     t = d.t_s.to_numpy()[ok]
     ph = np.unwrap(np.radians(d.phase_deg.to_numpy()[ok]))
     x = d.x_ft.to_numpy()[ok]
-    w_t, s_t = _slope(t, ph, t)
-    w_x, s_x = _slope(x, ph, t)
+    w_t, s_t = block_slope(t, ph, t)
+    w_x, s_x = block_slope(x, ph, t)
     V = float(np.mean(d.speed_fps.to_numpy()[ok]))
     pr = d.p_rps.to_numpy()
     pok = np.isfinite(pr)

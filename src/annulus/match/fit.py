@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pandas as pd
 
+from annulus.match.eq2 import eq2_check
 from annulus.match.forward import CARRIED, COEFFS, ICS, NAMES, DropData, jacobian, sim_params
 from annulus.match.problem import Problem
 from annulus.match.profile import profile_cdyn
@@ -131,6 +132,7 @@ class FitResult:
     profile: Any = None
     priors: dict = field(default_factory=dict)
     channels: dict = field(default_factory=dict)
+    eq2: dict | None = None
 
     def value(self, name: str) -> float:
         return self.params[name].value
@@ -167,6 +169,8 @@ class FitResult:
             "condition_number": json_num(self.condition),
             "warnings": list(self.warnings),
         }
+        if self.eq2 is not None:
+            out["eq2"] = {k: json_num(v) for k, v in self.eq2.items()}
         if self.profile is not None:
             out["profile_cdyn"] = self.profile.to_json()
         return out
@@ -261,6 +265,7 @@ def fit_drop(track: pd.DataFrame | DropData, model: str | Model | None = None,
     if not fit_nutation:
         fixed.update(cone_deg=0.0)
     res = summarize(data, theta, free, priors, bool(sol.success), fixed)
+    res = replace(res, eq2=eq2_check(data, res))
     if profile:
         res = replace(res, profile=profile_cdyn(data, res))
     return res

@@ -178,6 +178,16 @@ def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
     lines = ["### Aerodynamics from the data", "",
              ("Fitted with " + ", ".join(carried) + "; the table's values enter only as weak "
               "priors (3 %, 15 %, 5 % of nominal)."), "", *rows, ""]
+    e2 = fit.eq2
+    if e2 is not None and math.isfinite(e2["C_dyn"]):
+        lines += [(f"Eq. (2) check: the slow mode grows {1e3 * e2['growth_per_ft']:.3f} +- "
+                   f"{1e3 * e2['sigma_growth_per_ft']:.3f} per 1000 ft after "
+                   f"{e2['t_from_s']:g} s; with the fitted {SPELLING['CLalpha']} "
+                   f"({e2['C_Lalpha_used']:.3f}) that is {SPELLING['Cdyn']} = {e2['C_dyn']:.4f} +- "
+                   f"{e2['sigma_C_dyn']:.4f} (closed form, linearised at "
+                   f"{e2['mean_speed_fps']:.1f} ft/s); with the table's "
+                   f"({e2['C_Lalpha_table']:.3f}) it would read {e2['C_dyn_table_C_Lalpha']:.4f}."),
+                  ""]
     if "lateral_path" not in ch:
         lines += [("No c.g. path in the track: C_Lalpha rests on its table prior, and "
                    "C_dyn's sigma carries that prior's width."), ""]
