@@ -105,7 +105,11 @@ def main() -> None:
     ap.add_argument("--json", help="also write the numbers here")
     a = ap.parse_args()
     work = Path(a.work)
-    rows = [run_drop(n.strip(), work, a.workers) for n in a.drops.split(",") if n.strip()]
+    rows = []
+    for n in (n.strip() for n in a.drops.split(",")):
+        if n:
+            rows.append(run_drop(n, work, a.workers))
+            print_table(rows[-1:])  # as each drop finishes: a long run shows its progress
     print_table(rows)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
