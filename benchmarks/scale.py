@@ -9,7 +9,7 @@ Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulu
   tracking on the 2-worker pool against the same one-process decode);
 - tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
   (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them), timed after
-  the cluster is up and each worker warmed (`annulus.track.measure.warm_up`); the start-up
+  the cluster is up and each worker warmed (`annulus.track.top.measure.warm_up`); the start-up
   is printed apart;
 - one simulated 6-DOF drop (release to net) and one single-drop fit (`annulus.match.fit_drop`
   on `annulus.match.synthetic_track`), after a warm-up call each;
@@ -68,7 +68,7 @@ def _track_on_cluster(clips: dict, model, n_workers: int) -> tuple[float, float]
     from distributed import Client, LocalCluster
 
     from annulus.cluster import submit_plan, submit_rest
-    from annulus.track.measure import warm_up
+    from annulus.track.top.measure import warm_up
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,

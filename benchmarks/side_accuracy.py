@@ -14,10 +14,10 @@ the wall's texture at 0.5-1 of the renderer's and (half the cases) the vignettin
 the scan; motion blur always.
 
 Only the side camera's pass is rendered (frames in memory, nothing written), read with the
-tracker's own per-frame reader (`annulus.track.measure.measure_side`, gate weave included,
+tracker's own per-frame reader (`annulus.track.side.measure.measure_side`, gate weave included,
 the reference being the first release-segment frame), placed with the true lateral position
 and axis (what fusion hands the side reader) at the true time stamps, and fitted by
-`annulus.track.side.station`. Prints per case and camera the station speed error (%), the
+`annulus.track.side.silhouette.station`. Prints per case and camera the station speed error (%), the
 height error at the station and the largest height error over the pass (ft), the same from
 the silhouette's edges (z_edge_ft), and the fusion's fall model (`annulus.fuse.trajectory`)
 fitted through the two stations alone: its speed at the stations and x(t) from 0.5 s to the
@@ -41,9 +41,9 @@ from annulus.physics.rigid import axis_angle_matrix
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
 from annulus.synth.scene import SideLook
-from annulus.track.measure import measure_side
-from annulus.track.side import side_geometry, sight_normal, station
-from annulus.track.side_weave import reference
+from annulus.track.side.measure import measure_side
+from annulus.track.side.silhouette import side_geometry, sight_normal, station
+from annulus.track.side.weave import reference
 from annulus.world.registry import WORLD
 from annulus.world.registry import model as get_model
 

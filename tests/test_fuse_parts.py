@@ -15,7 +15,7 @@ from annulus.fuse.trajectory import HeightTrack, distance, fit_trajectory, speed
 from annulus.physics.closed_form import closed_form
 from annulus.track.clock import Clock
 from annulus.track.run import ClipTrack
-from annulus.track.side import Station
+from annulus.track.side.silhouette import Station
 from annulus.world.registry import WORLD, camera_profile, model
 
 VT, T0 = 64.5, 0.004

@@ -23,7 +23,7 @@ def test_growth_inverts_to_the_simulated_cdyn(mid, p, cdyn, f_cla):
     m = model(mid)
     sp = SimParams(m, p, cdyn, CLalpha=m.CLalpha * f_cla, alpha0_deg=4.0)
     o = observables(simulate(sp))
-    lam, sig, V = growth_per_ft(o.t_s.to_numpy(), o.alpha_t_deg.to_numpy(),
+    lam, _, V = growth_per_ft(o.t_s.to_numpy(), o.alpha_t_deg.to_numpy(),
                                 o.speed_fps.to_numpy())
     got = cdyn_from_growth(m, p, V, lam, sp.coeff("CLalpha"), sp.coeff("Cmalpha"))
     assert abs(got - cdyn) < 0.006, got

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from annulus.track import artificial as art
-from annulus.track.ellipse import Ellipse
+from annulus.track.top import artificial as art
+from annulus.track.top.ellipse import Ellipse
 
 
 def _grid(e: Ellipse, pad: float = 3.0):

@@ -2,7 +2,7 @@
 a small (far) base pulls a plain step fit outward; with the background from a frame without
 the model (`annulus.track.weave.with_background`, carried through the weave) it does not.
 
-Truth is the drawn geometry (`annulus.track.artificial`); the line's place is drawn at random
+Truth is the drawn geometry (`annulus.track.top.artificial`); the line's place is drawn at random
 within 3 px of the edge, and the code under test is only handed the two images.
 """
 
@@ -13,8 +13,8 @@ from functools import partial
 
 import numpy as np
 
-from annulus.track import artificial as art
-from annulus.track.frame import measure_frame
+from annulus.track.top import artificial as art
+from annulus.track.top.frame import measure_frame
 from annulus.track.weave import background_roi, reference, with_background
 
 PP = (524.0, 376.0)
@@ -89,7 +89,7 @@ def test_background_follows_the_weave():
 def test_empty_frame_is_no_model_at_a_glance_and_a_small_base_is_not():
     """Against the reduced background a frame with only weave, flicker, grain and a speck
     is no_model; the smallest base WORLD.md allows (30 px across) is still found."""
-    from annulus.track.locate import has_new_bright, reduce_picture
+    from annulus.track.top.locate import has_new_bright, reduce_picture
 
     rng = np.random.default_rng(3)
     bg = art.floor_texture(seed=5)

@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from annulus.track import artificial as art
-from annulus.track.frame import FrameMeasurement, measure_frame
+from annulus.track.top import artificial as art
+from annulus.track.top.frame import FrameMeasurement, measure_frame
 
 SIZES = (30, 45, 60, 100, 200, 400, 600)
 BLURS = (0.0, 0.6, 0.9, 1.2)

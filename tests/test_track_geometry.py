@@ -11,7 +11,7 @@ from annulus.geometry.camera import Camera
 from annulus.geometry.conic import circle_conic, conic_to_ellipse
 from annulus.physics.observables import observables
 from annulus.physics.sixdof import SimParams, simulate
-from annulus.track.geometry import flight_path_angles, frame_attitude
+from annulus.track.top.geometry import flight_path_angles, frame_attitude
 from annulus.world import camera_profile, model
 
 IN = 1 / 12
@@ -90,7 +90,7 @@ def test_calibrated_sigmas_follow_the_series_scatter(scale):
     """Axes coning at 0.4 Hz with a 3-Hz, 4-deg nutation on top and white noise `scale`
     times the stated sigma: the calibrated sigma is the true noise within 10 % (median; 90 % of the frames within 25 %), and the
     motion itself (no noise) does not pass for noise."""
-    from annulus.track.geometry import calibrate_sigma
+    from annulus.track.top.geometry import calibrate_sigma
 
     rng = np.random.default_rng(7)
     t = np.arange(600) / 100.0
@@ -117,7 +117,7 @@ def test_smoothed_sigmas_at_the_ends_of_a_run():
     """smooth_axes' sigmas against the scatter of its own output over many noise draws:
     within 4 % at every position, the ends (one cubic evaluated off its window's centre,
     about twice the middle's) included."""
-    from annulus.track.geometry import smooth_axes
+    from annulus.track.top.geometry import smooth_axes
 
     rng = np.random.default_rng(11)
     n, s = 40, 1e-3

@@ -19,9 +19,9 @@ from annulus.geometry.silhouette import clip_rect, moments, outline
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, render_drop, side_view_interval
 from annulus.synth.scene import SideLook, surface_points_body
-from annulus.track.measure import measure_side
 from annulus.track.run import track_clip
-from annulus.track.side import (
+from annulus.track.side.measure import measure_side
+from annulus.track.side.silhouette import (
     SIDE_COLUMNS,
     measure_silhouette,
     place_cg,
@@ -29,7 +29,7 @@ from annulus.track.side import (
     side_geometry,
     station,
 )
-from annulus.track.side_weave import reference
+from annulus.track.side.weave import reference
 from annulus.world.registry import camera_profile, model
 
 ROOT = Path(__file__).resolve().parents[1]

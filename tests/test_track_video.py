@@ -167,7 +167,7 @@ def test_a_manifest_lists_a_video_clip(clip, tmp_path):
 def test_side_camera_reel(tmp_path):
     """A side camera's reel (400 fps, the model in view only in its data segment) as MJPEG:
     the same data frames measured as from its PNG frames, the same station."""
-    from annulus.track.side import station
+    from annulus.track.side.silhouette import station
 
     d = load_description(ROOT / "pipelines" / "drop16.toml")
     d = replace(d, effect="none", effect_params=(), seed=5).with_film(defects="random")

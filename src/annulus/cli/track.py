@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in res.notes:
         print(f"annulus-track: note: {n}", file=sys.stderr)
     if spec.kind == "side":
-        from annulus.track.side import station
+        from annulus.track.side.silhouette import station
 
         st = station(res.table, spec.profile)
         if st is not None:

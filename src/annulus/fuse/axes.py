@@ -40,7 +40,7 @@ def camera_samples(table: pd.DataFrame, model: Model) -> pd.DataFrame:
     position in B (from the base centre and the axis) and the roll angle.
 
     The axis is the tracker's own combination of the light's and the ellipses' estimates,
-    weighted by their sigmas (`annulus.track.geometry.flight_path_angles`)."""
+    weighted by their sigmas (`annulus.track.top.geometry.flight_path_angles`)."""
     d = table[table.status.isin(GOOD)]
     nl = d[["nl_x", "nl_y", "nl_z"]].to_numpy(float)
     ne = d[["ne_x", "ne_y", "ne_z"]].to_numpy(float)

@@ -1,7 +1,7 @@
 """Each top camera's sigmas calibrated against the other cameras.
 
 A clip alone shows only the scatter its series has from frame to frame
-(`annulus.track.geometry.calibrate_sigma`). Its slowly varying errors (the gate weave's
+(`annulus.track.top.geometry.calibrate_sigma`). Its slowly varying errors (the gate weave's
 residual, the background under the outer edge, the light's shape against the pixel grid, the
 c.g.'s path that its flight path is taken from) change over tenths of a second, as the body's
 motion does, and only another camera can tell them apart. So each camera's own series is

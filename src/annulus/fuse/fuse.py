@@ -12,8 +12,8 @@ Stages (each takes the previous one's tables):
    outlier rejection. The c.g.'s lateral path is a local quadratic through all kept cameras'
    c.g. positions, which gives the lateral velocity.
 3. Side cameras: each frame's c.g. is placed again, now in the vertical plane through the
-   fused lateral position and with the fused axis (`annulus.track.side.side_geometry`), and
-   the pass gives the station's height and speed (`annulus.track.side.station`).
+   fused lateral position and with the fused axis (`annulus.track.side.silhouette.side_geometry`), and
+   the pass gives the station's height and speed (`annulus.track.side.silhouette.station`).
 4. Speed and distance: the drag model through the stations, the top cameras' heights and the
    release height (`fuse.trajectory`).
 5. alpha_t and phase of the fused axis against the fused flight path (lateral velocity from
@@ -42,7 +42,7 @@ from annulus.fuse.stations import side_stations
 from annulus.fuse.timeline import check_clocks
 from annulus.fuse.trajectory import HeightTrack, TrajectoryFit, fit_trajectory
 from annulus.track.run import ClipTrack
-from annulus.track.side import Station
+from annulus.track.side.silhouette import Station
 from annulus.world.registry import Model
 
 CUT_SHORT_S = 0.1  # a camera whose data end this much before the others' is reported

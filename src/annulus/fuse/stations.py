@@ -1,7 +1,7 @@
 """Side cameras' stations once the overhead cameras are fused: each side frame's c.g. is
 placed again in the vertical plane through the fused lateral position, with the fused axis
-(`annulus.track.side.side_geometry`), and the pass gives the station's height and speed
-(`annulus.track.side.station`). Without overhead data at the pass the reader's own placement
+(`annulus.track.side.silhouette.side_geometry`), and the pass gives the station's height and speed
+(`annulus.track.side.silhouette.station`). Without overhead data at the pass the reader's own placement
 (the drop line's plane, axis vertical) stands, with its speed sigma widened to
 `SIDE_SPEED_FLOOR` (the c.g. is up to about a foot off the drop line: 1-3 % in speed).
 """
@@ -15,7 +15,7 @@ import numpy as np
 from annulus.fuse.axes import axis_of
 from annulus.geometry.camera import Camera
 from annulus.track.run import ClipTrack
-from annulus.track.side import side_geometry, station
+from annulus.track.side.silhouette import side_geometry, station
 from annulus.world.registry import WORLD, Model
 
 SIDE_SPEED_FLOOR = 0.02

@@ -110,7 +110,7 @@ def fit_trajectory(stations: list, tracks: list[HeightTrack], z_release_ft: floa
 
     Parameters
     ----------
-    stations : list of `annulus.track.side.Station`
+    stations : list of `annulus.track.side.silhouette.Station`
         Side-camera passes (profile, t_s, z_ft, sigma_z_ft, speed_fps, sigma_speed_fps).
     tracks : list of HeightTrack
         Top cameras' c.g. heights.

@@ -3,7 +3,7 @@
 Stages: frames -> image measurements and mark levels (per frame, in workers) -> the camera's
 clock (timing and release lamps) -> status per frame -> perspective geometry -> table.
 Top cameras measure the base (`measure.measure_top`) and give attitude; side cameras measure
-the silhouette (`measure.measure_side`) and give the c.g.'s position (`annulus.track.side`).
+the silhouette (`side.measure.measure_side`) and give the c.g.'s position (`annulus.track.side.silhouette`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from annulus.geometry.camera import Camera
 from annulus.track import marks
 from annulus.track.clock import Clock, fit_clock
 from annulus.track.consistency import model_notes, numbering_notes
-from annulus.track.geometry import flight_path_angles, frame_attitude
+from annulus.track.top.geometry import flight_path_angles, frame_attitude
 from annulus.world.registry import CameraSpec, Model
 
 COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_deg",
@@ -74,7 +74,8 @@ class ClipPlan:
 
 def _measure(frame: Frame, job: _Job, prior):
     """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
-    from annulus.track.measure import measure_side, measure_top  # the image readers
+    from annulus.track.side.measure import measure_side  # the image readers
+    from annulus.track.top.measure import measure_top
 
     row: dict = {"frame": frame.number, "problem": frame.problem}
     img = frame.image
@@ -174,7 +175,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
     ref = None
     if first.image is not None:
         if spec.kind == "side":
-            from annulus.track.side_weave import reference
+            from annulus.track.side.weave import reference
         else:
             from annulus.track.weave import reference
         ref = reference(first.image, spec.intrinsics.picture_columns,
@@ -230,7 +231,7 @@ def join_clip(plan: ClipPlan, results) -> tuple[pd.DataFrame, list[bytes]]:
 
 def _warm() -> None:
     """A worker's start: import the readers and load their compiled kernels, once."""
-    from annulus.track.measure import warm_up
+    from annulus.track.top.measure import warm_up
     warm_up()
 
 
@@ -355,7 +356,7 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec, release: np.ndarray | None = N
 
 
 def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
-    from annulus.track.measure import to_mean_gate
+    from annulus.track.top.measure import to_mean_gate
 
     raw = to_mean_gate(raw, spec.intrinsics.principal_point_px)
     use = raw.status.isin(["ok", "partial"]).to_numpy()
@@ -370,7 +371,7 @@ def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataF
 
 
 def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
-    from annulus.track.side import SIDE_COLUMNS, side_geometry
+    from annulus.track.side.silhouette import SIDE_COLUMNS, side_geometry
 
     for c in ("cu_px", "cv_px", "sig_cu_px", "sig_cv_px", "area_px"):
         if c not in raw:
@@ -385,7 +386,7 @@ def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.Data
 def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model,
                  release: np.ndarray | None = None) -> ClipTrack:
     """Clock, status and geometry for one clip's raw measurements. Top cameras: the table of
-    `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
+    `COLUMNS` (attitude); side cameras: `annulus.track.side.silhouette.SIDE_COLUMNS` (c.g. position in
     the plane through the drop line, body axis taken as straight down). `release`: see
     `timeline`."""
     raw, clock, notes = timeline(raw, spec, release)

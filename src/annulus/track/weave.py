@@ -18,7 +18,7 @@ import math
 import cv2
 import numpy as np
 
-from annulus.track.locate import reduce_picture
+from annulus.track.top.locate import reduce_picture
 
 PATCH = 96
 MIN_STD = 2.0   # DN: a patch flatter than this has nothing to lock on to

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 from scipy.special import ndtr
 
-from annulus.track.ellipse import Ellipse
+from annulus.track.top.ellipse import Ellipse
 
 EXPOSURE_DN = 235.0          # DN of reflectance 1.0 at the picture centre
 WHITE, INTERIOR, BAR = 0.85, 0.04, 0.05   # reflectances (WORLD.md base markings)

@@ -3,7 +3,7 @@
 Pixel convention: (x, y) = (column, row), origin at the centre of pixel (0, 0), y down.
 Angles: `angle_deg` is the image direction atan2(dy, dx) from the outer ellipse's centre to
 the bar, in [0, 360) (clockwise on screen, since y points down); `param_rad` is the bar's
-parameter angle t on the outer ellipse (see `annulus.track.ellipse`), i.e. its angle on the
+parameter angle t on the outer ellipse (see `annulus.track.top.ellipse`), i.e. its angle on the
 disc from the major axis under an affine view.
 
 Method: the annulus brightness is sampled along ellipses concentric with the outer edge at
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.ellipse import Ellipse, median
+from annulus.track.top.ellipse import Ellipse, median
 
 R_OUT_IN = 7.0
 BAR_HALF_W_IN = 0.3

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from annulus.track.frame import FrameMeasurement, measure_frame
+from annulus.track.top.frame import FrameMeasurement, measure_frame
 from annulus.track.weave import background_roi, register, unweave
 
 _E = ("cx_px", "cy_px", "a_px", "b_px", "theta_deg")
@@ -168,34 +168,10 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     return cols, m.status, (m if m.outer is not None else None)
 
 
-def measure_side(image, picture_columns, ref, principal_point):
-    """(columns, status) for one side-camera frame: the silhouette (`annulus.track.side`),
-    its centroid carried back through the picture's gate weave when a reference is given
-    (`annulus.track.weave`); the raw centroid stays in cu_raw_px, cv_raw_px."""
-    from annulus.track.side import measure_silhouette
-    from annulus.track.side_weave import WallReference
-    from annulus.track.side_weave import register as register_wall
-
-    s = measure_silhouette(image, picture_columns)
-    cols = s.columns()
-    status = cols.pop("status")
-    cols.update(cu_raw_px=s.cu_px, cv_raw_px=s.cv_px, weave_dx_px=math.nan,
-                weave_dy_px=math.nan, weave_deg=math.nan)
-    if status in ("ok", "partial") and ref is not None:
-        box = (s.left_u_px - 12, s.right_u_px + 12, s.top_v_px - 12, s.bottom_v_px + 12)
-        # the wall's texture is too faint for patch correlation: whole-picture registration
-        shift = register_wall(image, ref, box) if isinstance(ref, WallReference) else \
-            register(image, ref, box)
-        if shift is not None:
-            cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
-            cols["cu_px"], cols["cv_px"] = unweave(s.cu_px, s.cv_px, shift, principal_point)
-    return cols, status
-
-
 def warm_up() -> None:
     """Measure a small drawn base twice (found, then from its prior) so that a new worker
     process loads the readers' compiled kernels before its first real frame."""
-    from annulus.track.artificial import SHAPE, draw_base, tilted_base
+    from annulus.track.top.artificial import SHAPE, draw_base, tilted_base
 
     img = draw_base(tilted_base(500.0, 380.0, 120.0, 12.0, 30.0), supersample=2)
     img = (img + np.random.default_rng(0).normal(0.0, 3.0, SHAPE)).astype(np.float32)

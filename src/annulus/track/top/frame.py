@@ -1,8 +1,8 @@
 """One frame in, one measurement out: the stages of `annulus.track` put together.
 
 Pixel convention: (x, y) = (column, row), origin at the centre of pixel (0, 0), y down.
-Ellipse angles follow `annulus.track.ellipse` (major axis from +x toward +y, [0, 180));
-the fiducial angle follows `annulus.track.fiducial` (image direction atan2(dy, dx) from the
+Ellipse angles follow `annulus.track.top.ellipse` (major axis from +x toward +y, [0, 180));
+the fiducial angle follows `annulus.track.top.fiducial` (image direction atan2(dy, dx) from the
 outer centre, [0, 360)). DN values are on the 8-bit scale (16-bit frames divided by 257).
 
 Status, in order of precedence: "damaged" (no array, blank, all black or white, truncated),
@@ -20,10 +20,10 @@ from dataclasses import asdict, dataclass, replace
 import cv2
 import numpy as np
 
-from annulus.track.ellipse import Ellipse, EllipseFit, fit_edge, median
-from annulus.track.fiducial import Fiducial, coarse_param, measure_fiducial
-from annulus.track.light import Light, edge_step, measure_light
-from annulus.track.locate import Location, has_new_bright, locate, reduce_picture
+from annulus.track.top.ellipse import Ellipse, EllipseFit, fit_edge, median
+from annulus.track.top.fiducial import Fiducial, coarse_param, measure_fiducial
+from annulus.track.top.light import Light, edge_step, measure_light
+from annulus.track.top.locate import Location, has_new_bright, locate, reduce_picture
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.ellipse import Ellipse
+from annulus.track.top.ellipse import Ellipse
 
 FACTOR = 2                      # reduction of the search image
 MIN_DIAMETER_PX = 24.0          # smallest base looked for (WORLD: 30 px and up)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.side import normal_lstsq
+from annulus.track.side.silhouette import normal_lstsq
 
 DOWN = 4
 SMOOTH_PX = 1.0

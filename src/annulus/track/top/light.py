@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 from scipy.special import ndtr
 
-from annulus.track.ellipse import Ellipse
+from annulus.track.top.ellipse import Ellipse
 
 HALO_SIGMA_PX = 4.0
 SQRT_2PI = math.sqrt(2 * math.pi)
@@ -383,7 +383,7 @@ def _peak(sm: np.ndarray, thresh: float, guess_rc):
 
 
 def edge_step(d: np.ndarray, s: float) -> np.ndarray:
-    """The edge profile of `annulus.track.ellipse` (a step blurred by the unit pixel box and
+    """The edge profile of `annulus.track.top.ellipse` (a step blurred by the unit pixel box and
     a Gaussian of width s): 0 inside, 1 outside, at signed distances d (px)."""
     s = max(s, 0.05)
 
