@@ -1,16 +1,25 @@
 """Tracking throughput against decode-only throughput on the same clip, measured side by side.
 
-    python benchmarks/track_speed.py [--clip DIR] [--workers 2]
+    python benchmarks/track_speed.py [--clip DIR] [--workers 2] [--runs 3] [--stages]
 
 Without --clip it renders a 2-s window of mitchel10 from the demo drop to /tmp first.
 Decode only is the frame source's own loop (PNG decode to the grey float array every reader
-gets); the bare cv2.imread rate is printed beside it. The reader pool is started (and its
-start timed) before tracking is timed: annulus-drop starts it once for all its clips.
+gets); the bare cv2.imread rate is printed beside it. Decode and tracking (one process, then
+the pool) alternate `--runs` times and the ratio of each pair is printed with their median:
+on a loaded machine only paired ratios hold. The reader pool is started (and its start
+timed) before tracking is timed: annulus-drop starts it once for all its clips.
+
+--stages adds one more one-process tracking run with every reader stage timed (exclusive
+wall seconds a frame: decode, locate, edge fits, light, fiducial, lamps, weave, the rest);
+the timers' own cost makes that run a little slower than the plain ones.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
+import statistics
 import time
 from pathlib import Path
 
@@ -20,6 +29,19 @@ from annulus.track.run import analyse_clip, read_clip, worker_pool
 from annulus.world import model
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# stage: (module, function names looked up there at call time)
+STAGES = {
+    "decode": ("annulus.footage.frames", ("decode_image", "_to_grey")),
+    "locate": ("annulus.track.frame", ("reduce_picture", "has_new_bright", "locate",
+                                       "_damaged")),
+    "edge fits": ("annulus.track.frame", ("fit_edge",)),
+    "light": ("annulus.track.frame", ("measure_light", "_light_exclusion", "_without_light")),
+    "fiducial": ("annulus.track.frame", ("coarse_param", "measure_fiducial")),
+    "lamps": ("annulus.track.marks", ("box_level", "lamp_level")),
+    "weave": ("annulus.track.measure", ("register", "background_roi")),
+    "clip geometry": ("annulus.track.run", ("analyse_clip",)),
+}
 
 
 def _render(out: Path) -> Path:
@@ -33,39 +55,103 @@ def _render(out: Path) -> Path:
     return clip
 
 
+@contextlib.contextmanager
+def stage_clock():
+    """Exclusive wall seconds spent in each of STAGES' functions while inside (a stage's
+    time leaves out the stages it calls)."""
+    seen = {k: 0.0 for k in STAGES}
+    stack = []   # [label, start, seconds in timed callees]
+    undo = []
+
+    def timed(f, label):
+        def g(*a, **kw):
+            stack.append([label, time.perf_counter(), 0.0])
+            try:
+                return f(*a, **kw)
+            finally:
+                lab, t0, inner = stack.pop()
+                dt = time.perf_counter() - t0
+                seen[lab] += dt - inner
+                if stack:
+                    stack[-1][2] += dt
+        return g
+
+    for label, (mod, names) in STAGES.items():
+        owner = importlib.import_module(mod)
+        for n in names:
+            undo.append((owner, n, getattr(owner, n)))
+            setattr(owner, n, timed(getattr(owner, n), label))
+    try:
+        yield seen
+    finally:
+        for owner, n, f in reversed(undo):
+            setattr(owner, n, f)
+
+
+def _decode(clip: Path) -> float:
+    t0 = time.perf_counter()
+    for _ in FrameSource(clip):
+        pass
+    return time.perf_counter() - t0
+
+
+def _track(clip: Path, spec, workers: int) -> float:
+    t0 = time.perf_counter()
+    raw, _ = read_clip(clip, spec, workers=workers, progress=False)
+    run = importlib.import_module("annulus.track.run")
+    run.analyse_clip(raw, spec, model("model3"))
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--clip")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--runs", type=int, default=3, help="alternating decode/track runs")
+    p.add_argument("--stages", action="store_true", help="time each reader stage")
     a = p.parse_args()
     clip = Path(a.clip) if a.clip else _render(Path("/tmp/annulus-speed"))
     spec = read_sidecar(clip)
     n = len(FrameSource(clip))
-    t0 = time.perf_counter()
-    for _ in FrameSource(clip):
-        pass
-    decode = n / (time.perf_counter() - t0)
     import cv2
 
     t0 = time.perf_counter()
     for f in FrameSource(clip).files:
         cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
     imread = n / (time.perf_counter() - t0)
-    rates, starts = {}, {}
-    for w in sorted({1, a.workers}):
+    starts = {}
+    ws = sorted({1, a.workers})
+    for w in ws:
         if w > 1:
             t0 = time.perf_counter()
             list(worker_pool(w).map(abs, range(w)))
             starts[w] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        raw, _ = read_clip(clip, spec, workers=w, progress=False)
-        analyse_clip(raw, spec, model("model3"))
-        rates[w] = n / (time.perf_counter() - t0)
-    print(f"clip {clip} ({n} frames)")
-    print(f"decode only, 1 process:  {decode:7.1f} frames/s   (bare cv2.imread {imread:.1f})")
-    for w, r in rates.items():
-        print(f"tracking, {w} worker(s):   {r:7.1f} frames/s   ratio to decode {r / decode:.2f}"
+    raw, _ = read_clip(clip, spec, workers=1, progress=False)   # warm: kernels, file cache
+    analyse_clip(raw, spec, model("model3"))
+    dec, rat = [], {w: [] for w in ws}
+    for _ in range(a.runs):
+        for w in ws:
+            d = _decode(clip)
+            dec.append(d)
+            rat[w].append(d / _track(clip, spec, w))
+    print(f"clip {clip} ({n} frames), {a.runs} alternating runs")
+    print(f"decode only, 1 process:  {n / statistics.median(dec):7.1f} frames/s median   "
+          f"(bare cv2.imread {imread:.1f})")
+    for w in ws:
+        r = rat[w]
+        print(f"tracking, {w} worker(s): ratio to decode " + ", ".join(f"{x:.2f}" for x in r)
+              + f"; median {statistics.median(r):.2f}"
               + (f"   (pool start {starts[w]:.1f} s, not timed)" if w in starts else ""))
+    if a.stages:
+        d = _decode(clip)
+        with stage_clock() as seen:
+            total = _track(clip, spec, 1)
+        seen["the rest"] = total - sum(seen.values())
+        print(f"stages, 1 process (ms a frame; decode alone {1e3 * d / n:.2f}):")
+        for k, v in seen.items():
+            print(f"  {k:<14} {1e3 * v / n:6.2f}   {v / seen['decode']:5.2f}x decode")
+        print(f"  {'total':<14} {1e3 * total / n:6.2f}   readers (all but decode) "
+              f"{(total - seen['decode']) / seen['decode']:.2f}x decode")
 
 
 if __name__ == "__main__":
