@@ -121,3 +121,31 @@ def test_frames_beside_a_video_are_the_clip(tmp_path):
     src = FrameSource(tmp_path)
     assert not src.video and src.numbers == [7]
     assert not FrameSource.is_video_clip(tmp_path)
+
+
+def test_prefetched_frames_same_order_errors_raised_reader_stopped(tmp_path):
+    import sys
+    import threading
+
+    from annulus.footage.frames import prefetched
+
+    for k in range(1, 9):
+        cv2.imwrite(str(tmp_path / f"frame_{k:06d}.png"), _img(10 * k))
+    (tmp_path / "frame_000004.png").write_bytes(b"")
+    src = FrameSource(tmp_path)
+    switch = sys.getswitchinterval()
+    got = [(f.number, None if f.image is None else float(f.image.mean()))
+           for f in prefetched(iter(src), depth=2)]
+    assert got == [(k, None if k == 4 else 10.0 * k) for k in range(1, 9)]
+    assert sys.getswitchinterval() == switch   # restored
+
+    def failing():
+        yield from src
+        raise OSError("disk gone")
+
+    with pytest.raises(OSError, match="disk gone"):
+        list(prefetched(failing(), depth=2))
+    gen = prefetched(iter(src), depth=1)
+    assert next(gen).number == 1
+    gen.close()   # the reader ends with it, not left decoding
+    assert not any(t.name == "frame-reader" for t in threading.enumerate())

@@ -7,7 +7,10 @@ and a reason, so one damaged frame never stops a run. Images come out as float32
 
 from __future__ import annotations
 
+import queue
 import re
+import sys
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,6 +66,59 @@ def folder_video(folder: Path) -> Path | None:
         raise InputError("the clip folder holds several video files ("
                          + ", ".join(p.name for p in videos[:3]) + "): give one", folder)
     return videos[0] if videos else None
+
+
+SWITCH_S = 0.0005   # s: the interpreter's thread switch interval while a reader runs
+
+
+def prefetched(frames: Iterator[Frame], depth: int = 3) -> Iterator[Frame]:
+    """`frames` in the same order, decoded up to `depth` ahead in a reader thread: OpenCV's
+    decode releases the GIL, so the next frame's decode overlaps this one's measurement.
+    An error in the reader is raised here; closing this generator stops the reader."""
+    q: queue.Queue = queue.Queue(depth)
+    stop = threading.Event()
+
+    def put(item) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def read() -> None:
+        try:
+            for fr in frames:
+                if not put((fr, None)):
+                    break
+            else:
+                put((None, None))
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
+            put((None, exc))
+        finally:
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()   # a video's capture released in the thread that used it
+
+    t = threading.Thread(target=read, name="frame-reader", daemon=True)
+    # the reader takes the GIL back after each decode: at the default 5-ms switch interval
+    # it would wait most of a frame's measurement for it
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, SWITCH_S))
+    t.start()
+    try:
+        while True:
+            fr, exc = q.get()
+            if exc is not None:
+                raise exc
+            if fr is None:
+                return
+            yield fr
+    finally:
+        stop.set()
+        t.join()
+        sys.setswitchinterval(switch)
 
 
 class FrameSource:

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from annulus.errors import InputError
-from annulus.footage.frames import Frame, FrameSource
+from annulus.footage.frames import Frame, FrameSource, prefetched
 from annulus.geometry.camera import Camera
 from annulus.track import marks
 from annulus.track.clock import Clock, fit_clock
@@ -111,7 +111,7 @@ def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
         frames = src.iter_numbers(set(job.numbers))
     prior = None
     out = []
-    for i, fr in enumerate(frames):
+    for i, fr in enumerate(prefetched(frames)):
         if i % CHUNK == 0:   # a video's last run may go on past CHUNK frames
             prior = None
         row, prior, jpeg = _measure(fr, job, prior)
@@ -199,7 +199,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         progress.update(len(rows))
     if workers <= 1 or not rest:
         prior = None
-        for i, fr in enumerate(it):
+        for i, fr in enumerate(prefetched(it)):   # decoded ahead in a reader thread
             if i % CHUNK == 0:
                 prior = None
             row, prior, jp = _measure(fr, job0, prior)

@@ -59,8 +59,11 @@ def register(image: np.ndarray, ref: dict, avoid) -> tuple[float, float, float] 
     for (x0, y0), rp in ref["patches"].items():
         if not _clear(x0, y0, avoid or []):
             continue
-        cur = np.ascontiguousarray(image[y0:y0 + PATCH, x0:x0 + PATCH], dtype=np.float32)
-        if cur.std() < MIN_STD:
+        view = image[y0:y0 + PATCH, x0:x0 + PATCH]
+        if view.dtype == np.float32 and cv2.meanStdDev(view)[1][0, 0] < MIN_STD:
+            continue   # (the cheap test on the frame's own view, before the copy)
+        cur = np.ascontiguousarray(view, dtype=np.float32)
+        if view.dtype != np.float32 and cur.std() < MIN_STD:
             continue
         (dx, dy), resp = cv2.phaseCorrelate(rp, cur, ref["window"])
         if resp < 0.2 or abs(dx) > 6 or abs(dy) > 6:
