@@ -193,7 +193,7 @@ def _row_span(dy, A, B, c, s):
     return (-be - r) / al, (-be + r) / al
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)   # (nogil: the reader thread decodes meanwhile)
 def _band_samples(img, dn_scale, cx, cy, a, b, th, dlo, dhi, x0, x1, y0, y1, nsec_all,
                   stride, excl, row_step):
     """Pixels at signed distance dlo..dhi from the ellipse in every `stride`-th sector and
@@ -330,7 +330,7 @@ def _model(x, s):
     return s * (s1 - s2), c1 - c2, p1 - p2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _sector_fits(d, val, start, cnt, q, wb, wd, iters, slope_ridge, s_fixed, bg):
     """Fit val = L (r - r_in F) + (L + C) F(x; s) + beta x (1 - F), x = q (d - e), in every
     sector.
@@ -544,7 +544,7 @@ def _params(e: Ellipse) -> np.ndarray:
     return np.array([e.cx, e.cy, e.a, e.b / e.a, math.radians(e.theta_deg)])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _irls_fit(x, y, base_w, p0, free, iters):
     """IRLS Gauss-Newton on the point distances; returns (p, cov_free, r, w, ok)."""
     p = p0.copy()

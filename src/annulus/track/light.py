@@ -231,7 +231,7 @@ def _linear_fit(p, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale, iters
     return best, best_c
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)   # (nogil: the reader thread decodes meanwhile)
 def _grid_start(p0, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale, widths):
     """Best start over centres around p0 and widths: the robust cost of the linear fit at
     each node of a 1-px grid (+-2 px) for every width, then of a 0.25-px grid about the best."""
@@ -264,7 +264,7 @@ def _grid_start(p0, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale, widt
     return best
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _cost_at(p, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale):
     r = np.empty(ic.size)
     J = np.empty((1, NPAR))
@@ -272,7 +272,7 @@ def _cost_at(p, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale):
     return _robust_cost(r, noise, scale)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _occlusion(p, w, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale):
     """Share of the centre's information (squared model gradient over noise) in the pixels
     with zero robust weight. Where the model is above the clip level a pixel carries no
@@ -296,7 +296,7 @@ def _occlusion(p, w, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale):
     return lost / max(tot, 1e-12)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _lm(p0, cols, rows, ic, ir, v, clip, sat, xc, yc, noise, scale, iters):
     """Levenberg-Marquardt with Tukey weights. Returns (p, cov, weights)."""
     n = ic.size
