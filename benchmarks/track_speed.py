@@ -10,8 +10,10 @@ on a loaded machine only paired ratios hold. The reader pool is started (and its
 timed) before tracking is timed: annulus-drop starts it once for all its clips.
 
 --stages adds one more one-process tracking run with every reader stage timed (exclusive
-wall seconds a frame: decode, locate, edge fits, light, fiducial, lamps, weave, the rest);
-the timers' own cost makes that run a little slower than the plain ones.
+wall seconds a frame: decode, locate, edge fits, light, fiducial, lamps, weave, the rest),
+with the reader thread off so that the stages add up; the timers' own cost makes that run a
+little slower than the plain ones. CPU seconds (all threads) of decode and tracking are
+printed beside the wall-clock ratios: on a loaded machine they move less.
 """
 
 from __future__ import annotations
@@ -88,19 +90,21 @@ def stage_clock():
             setattr(owner, n, f)
 
 
-def _decode(clip: Path) -> float:
-    t0 = time.perf_counter()
+def _decode(clip: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds to decode the clip in this process."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in FrameSource(clip):
         pass
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
-def _track(clip: Path, spec, workers: int) -> float:
-    t0 = time.perf_counter()
+def _track(clip: Path, spec, workers: int) -> tuple[float, float]:
+    """(wall, CPU) seconds to track the clip; CPU is this process's (all its threads)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     raw, _ = read_clip(clip, spec, workers=workers, progress=False)
     run = importlib.import_module("annulus.track.run")
     run.analyse_clip(raw, spec, model("model3"))
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main() -> None:
@@ -128,12 +132,15 @@ def main() -> None:
             starts[w] = time.perf_counter() - t0
     raw, _ = read_clip(clip, spec, workers=1, progress=False)   # warm: kernels, file cache
     analyse_clip(raw, spec, model("model3"))
-    dec, rat = [], {w: [] for w in ws}
+    dec, rat, cpu = [], {w: [] for w in ws}, []
     for _ in range(a.runs):
         for w in ws:
-            d = _decode(clip)
+            d, dc = _decode(clip)
             dec.append(d)
-            rat[w].append(d / _track(clip, spec, w))
+            t, tc = _track(clip, spec, w)
+            rat[w].append(d / t)
+            if w == 1:
+                cpu.append(dc / tc)
     print(f"clip {clip} ({n} frames), {a.runs} alternating runs")
     print(f"decode only, 1 process:  {n / statistics.median(dec):7.1f} frames/s median   "
           f"(bare cv2.imread {imread:.1f})")
@@ -142,10 +149,17 @@ def main() -> None:
         print(f"tracking, {w} worker(s): ratio to decode " + ", ".join(f"{x:.2f}" for x in r)
               + f"; median {statistics.median(r):.2f}"
               + (f"   (pool start {starts[w]:.1f} s, not timed)" if w in starts else ""))
+    print("CPU seconds, decode / tracking in 1 process (both threads): "
+          + ", ".join(f"{x:.2f}" for x in cpu) + f"; median {statistics.median(cpu):.2f}")
     if a.stages:
-        d = _decode(clip)
-        with stage_clock() as seen:
-            total = _track(clip, spec, 1)
+        d, _ = _decode(clip)
+        run = importlib.import_module("annulus.track.run")
+        threaded, run.prefetched = run.prefetched, iter   # one thread: the stages add up
+        try:
+            with stage_clock() as seen:
+                total, _ = _track(clip, spec, 1)
+        finally:
+            run.prefetched = threaded
         seen["the rest"] = total - sum(seen.values())
         print(f"stages, 1 process (ms a frame; decode alone {1e3 * d / n:.2f}):")
         for k, v in seen.items():
