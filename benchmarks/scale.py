@@ -227,7 +227,7 @@ def main() -> None:
         assert code == 0, code
         rec = _recording_s(results[0], drop, m.model, Path(tmp))
     rows.append((f"annulus-drop end to end / decode all {n_all} frames",
-                 f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.5x"))
+                 f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.2x"))
     rows += _breakdown(seen, e2e)
     rows.append(("  rerun recording (--rerun; not in the end to end)", f"{rec:.2f} s", ""))
 
