@@ -35,13 +35,13 @@ ROOT = Path(__file__).resolve().parents[1]
 # stage: (module, function names looked up there at call time)
 STAGES = {
     "decode": ("annulus.footage.frames", ("decode_image", "_to_grey")),
-    "locate": ("annulus.track.frame", ("reduce_picture", "has_new_bright", "locate",
+    "locate": ("annulus.track.top.frame", ("reduce_picture", "has_new_bright", "locate",
                                        "_damaged")),
-    "edge fits": ("annulus.track.frame", ("fit_edge",)),
-    "light": ("annulus.track.frame", ("measure_light", "_light_exclusion", "_without_light")),
-    "fiducial": ("annulus.track.frame", ("coarse_param", "measure_fiducial")),
+    "edge fits": ("annulus.track.top.frame", ("fit_edge",)),
+    "light": ("annulus.track.top.frame", ("measure_light", "_light_exclusion", "_without_light")),
+    "fiducial": ("annulus.track.top.frame", ("coarse_param", "measure_fiducial")),
     "lamps": ("annulus.track.marks", ("box_level", "lamp_level")),
-    "weave": ("annulus.track.measure", ("register", "background_roi")),
+    "weave": ("annulus.track.top.measure", ("register", "background_roi")),
     "clip geometry": ("annulus.track.run", ("analyse_clip",)),
 }
 
