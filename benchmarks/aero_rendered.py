@@ -24,9 +24,9 @@ from annulus.footage.sidecar import read_sidecar
 from annulus.fuse.fuse import fuse_tracks
 from annulus.match.fit import fit_drop
 from annulus.match.forward import drop_data
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.run import track_clip
 from annulus.world.registry import model
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from annulus.diagnose import diagnose
 from annulus.diagnose.inputs import from_tables
-from annulus.fuse.fuse import fuse_drop
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import description_from_dict
 from annulus.synth.drop import plan_drop, render_drop
 

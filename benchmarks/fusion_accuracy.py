@@ -28,12 +28,13 @@ from dataclasses import replace
 from pathlib import Path
 
 from annulus.footage.manifest import read_manifest, write_manifest
-from annulus.fuse.accuracy import compare
-from annulus.fuse.fuse import bias_report, fuse_drop
+from annulus.fuse.fuse import bias_report
 from annulus.physics.effects import resolve_params
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
 from annulus.synth.scene import TOP_ORDER
+from annulus.synth.truth import fused_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 ALL = ["side356", "side154", *TOP_ORDER]
@@ -79,7 +80,7 @@ def _variant(clean: Path, out: Path, drop=(), cut: dict | None = None) -> Path:
 
 
 def _report(name: str, fd, truth: Path, cma: float) -> dict:
-    c = compare(fd, truth, cma)
+    c = fused_errors(fd, truth, cma)
     st = {p: round(v["fit_speed_err_pct"], 4) for p, v in c.get("stations", {}).items()}
     stn = {p: round(v["station_speed_err_pct"], 4) for p, v in c.get("stations", {}).items()}
     flagged = {p: b["consensus"] for p, b in fd.bias.items()

@@ -24,11 +24,11 @@ import sys
 import time
 from pathlib import Path
 
-from annulus.fuse.fuse import fuse_drop
 from annulus.match import DropData, fit_drop
-from annulus.match.accuracy import CDYN_TOL, CMALPHA_TOL, score
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
+from annulus.synth.truth import CDYN_TOL, CMALPHA_TOL, fit_score
 
 ROOT = Path(__file__).resolve().parents[1]
 CLEAN = ROOT / "pipelines" / "clean"
@@ -48,7 +48,7 @@ def run_drop(name: str, work: Path, workers: int) -> dict:
     fit = fit_drop(DropData.from_track(fd.table, desc.model))
     t2 = time.time()
     cma = desc.Cmalpha if desc.Cmalpha is not None else desc.model.Cmalpha
-    s = score(fit, desc.Cdyn, cma)
+    s = fit_score(fit, desc.Cdyn, cma)
     s.update(name=name, model=desc.model.id, roll_rps=desc.roll_rps,
              fuse_s=round(t1 - t0, 1), fit_s=round(t2 - t1, 1),
              cameras=list(fd.used["attitude"]), warnings=list(fit.warnings))

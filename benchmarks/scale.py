@@ -8,7 +8,7 @@ Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulu
 - tracking frames/s against decode-only frames/s on the same clip (one process each, and
   tracking on the 2-worker pool against the same one-process decode);
 - tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
-  (`annulus.cluster`, the clips split as annulus-drop --workers 2 splits them), timed after
+  (`annulus.pipeline`'s tracking on the cluster's executor, as annulus-drop --scheduler runs it), timed after
   the cluster is up and each worker warmed (`annulus.track.measure.warm_up`); the start-up
   is printed apart;
 - one simulated 6-DOF drop (release to net) and one single-drop fit (`annulus.match.fit_drop`
@@ -67,7 +67,9 @@ def _track_on_cluster(clips: dict, model, n_workers: int) -> tuple[float, float]
     cluster's start and every worker's warm-up, then the clock for tracking every clip."""
     from distributed import Client, LocalCluster
 
-    from annulus.cluster import submit_plan, submit_rest
+    from annulus.cache.store import StageCache
+    from annulus.pipeline.executor import executor_for
+    from annulus.pipeline.stages import Stages
     from annulus.track.measure import warm_up
 
     t0 = time.perf_counter()
@@ -76,20 +78,22 @@ def _track_on_cluster(clips: dict, model, n_workers: int) -> tuple[float, float]
         client.wait_for_workers(n_workers)
         client.run(warm_up)
         t1 = time.perf_counter()
-        plans = {f: submit_plan(client, f, spec, 2) for f, spec in clips.items()}
-        futs = submit_rest(client, plans, clips, model)
-        client.gather(list(futs.values()))
+        st = Stages(StageCache(None), executor_for(2, client), 2, progress=False)
+        for done in [st.track(f, spec, model, None, None) for f, spec in clips.items()]:
+            done()
         return t1 - t0, time.perf_counter() - t1
 
 
-STAGES = {  # label: where annulus-drop spends it (in this process)
-    "tracking": ("annulus.cache.stages", "DropStages", "track"),
-    "fusion (with tracking)": ("annulus.cache.stages", "DropStages", "fuse"),
-    "diagnosis (fit alongside)": ("annulus.cache.stages", "DropStages", "diagnose"),
-    "fit (what is left of it)": ("annulus.cache.stages", "DropStages", "fit"),
+STAGES = {  # label: where annulus-drop spends it (in this process; a starter's time is
+    #          its start and the wait for its result)
+    "tracking": ("annulus.pipeline.drop", None, "start_tracks"),
+    "fusion": ("annulus.pipeline.stages", None, "_fuse"),
+    "diagnosis (fit alongside)": ("annulus.pipeline.drop", None, "diagnosis"),
+    "fit (what is left of it)": ("annulus.pipeline.stages", "Stages", "_fit_start"),
     "figures": ("annulus.report.figures", None, ("alpha_vs_impact", "alpha_beta", "residuals",
                                                  "diagnosis")),
 }
+STARTERS = ("tracking", "fit (what is left of it)")
 
 
 @contextlib.contextmanager
@@ -103,9 +107,10 @@ def _stage_clock(seen: dict):
         def g(*a, **kw):
             t = time.perf_counter()
             try:
-                return f(*a, **kw)
+                out = f(*a, **kw)
             finally:
                 seen[label] = seen.get(label, 0.0) + time.perf_counter() - t
+            return timed(out, label) if label in STARTERS else out
         return g
 
     for label, (mod, cls, names) in STAGES.items():
@@ -122,25 +127,21 @@ def _stage_clock(seen: dict):
 
 
 def _breakdown(seen: dict, total: float) -> list[tuple[str, str, str]]:
-    fuse = seen.get("fusion (with tracking)", 0.0) - seen.get("tracking", 0.0)
-    parts = {"tracking": seen.get("tracking", 0.0), "fusion": fuse,
-             **{k: v for k, v in seen.items() if k not in ("tracking",
-                                                           "fusion (with tracking)")}}
+    parts = {k: seen.get(k, 0.0) for k in STAGES}
     parts["the rest (outputs, report, imports)"] = total - sum(parts.values())
     rows = [(f"  {k}", f"{v:.2f} s", "") for k, v in parts.items()]
     rows.append(("  after tracking", f"{total - parts['tracking']:.2f} s", ""))
     return rows
 
 
-def _recording_s(result: dict, drop: Path, model, out: Path) -> float:
-    from annulus.cli.drop import write_recording
-    from annulus.match import bracket_curves
+def _recording_s(result, out: Path) -> float:
+    from annulus.pipeline.drop import _extended
+    from annulus.pipeline.executor import local_pool, warm
+    from annulus.viz.write import write_drop_recording
 
-    fd = result["stages"].fuse(drop / "manifest.toml")  # the run's, remembered
     t = time.perf_counter()
-    write_recording(out / "drop.rrd", fd, bracket_curves(result["fit"], result["data"]),
-                    fit=result["fit"], model=model, clips=result["stages"].clip_folders,
-                    pool=result["stages"].local_pool())
+    write_drop_recording(out / "drop.rrd", result, warm(local_pool(2)),
+                         *(_extended(result.diagnosis) or ()))
     return time.perf_counter() - t
 
 
@@ -175,11 +176,11 @@ def main() -> None:
     trk = time.perf_counter() - t
     rows.append((f"tracking / decode frames/s ({clip.name}, {n} frames, 1 process)",
                  f"{n / trk:.1f} / {n / dec:.1f} = {dec / trk:.2f}x", ">= 0.8x"))
-    from annulus.track.run import worker_pool
+    from annulus.pipeline.executor import local_pool
 
-    list(worker_pool(2).map(abs, range(2)))   # started and warmed once, as annulus-drop does
+    list(local_pool(2).map(abs, range(2)))   # started and warmed once, as annulus-drop does
     t = time.perf_counter()
-    raw, _ = read_clip(clip, clips[clip], workers=2, progress=False)
+    raw, _ = read_clip(clip, clips[clip], workers=2, progress=False, executor=local_pool(2))
     analyse_clip(raw, clips[clip], m.model)
     trk2 = time.perf_counter() - t
     rows.append(("  the same on the 2-worker pool / decode in 1 process",
@@ -212,20 +213,20 @@ def main() -> None:
     # 5. the whole drop end to end against decoding all its frames
     decoded = [_decode_s(f) for f in clips]
     n_all, dec_all = sum(x[0] for x in decoded), sum(x[1] for x in decoded)
-    import annulus.cli.drop as drop_mod
+    import annulus.pipeline.drop as drop_mod
 
     results = []
-    analyse = drop_mod.analyse_drop
-    drop_mod.analyse_drop = lambda *a, **kw: results.append(analyse(*a, **kw)) or results[-1]
+    analyse = drop_mod.analyse
+    drop_mod.analyse = lambda *a, **kw: results.append(analyse(*a, **kw)) or results[-1]
     with tempfile.TemporaryDirectory() as tmp, _stage_clock({}) as seen:
         t = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):
             code = drop_main([str(drop / "manifest.toml"), "--out", tmp, "--no-cache",
                               "--workers", "2"])
         e2e = time.perf_counter() - t
-        drop_mod.analyse_drop = analyse
+        drop_mod.analyse = analyse
         assert code == 0, code
-        rec = _recording_s(results[0], drop, m.model, Path(tmp))
+        rec = _recording_s(results[0], Path(tmp))
     rows.append((f"annulus-drop end to end / decode all {n_all} frames",
                  f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.5x"))
     rows += _breakdown(seen, e2e)

@@ -24,12 +24,11 @@ from pathlib import Path
 import pandas as pd
 
 from annulus.footage.sidecar import read_sidecar
-from annulus.fuse.accuracy import fused_honesty
 from annulus.fuse.fuse import fuse_tracks
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.accuracy import compare, sigma_honesty
-from annulus.track.run import track_clip
+from annulus.synth.truth import fused_honesty, sigma_honesty, track_errors
 from annulus.world.registry import model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,7 +71,7 @@ def main() -> None:
                             progress=False)
         tracks[cam] = res
         truth = pd.read_csv(out / "truth" / f"{cam}.csv")
-        c = compare(res.table, truth)
+        c = track_errors(res.table, truth)
         h = sigma_honesty(res.table, truth, traj, t_min=t0)
         rows.append({"camera": cam, **{k: v for k, v in c.items() if k != "alpha_rms_by_range"},
                      **{k: v for k, v in h.items() if "z_rms" in k or "1sigma" in k},

@@ -16,7 +16,8 @@ from pathlib import Path
 
 from annulus.footage.frames import FrameSource
 from annulus.footage.sidecar import read_sidecar
-from annulus.track.run import analyse_clip, read_clip, worker_pool
+from annulus.pipeline.executor import local_pool
+from annulus.track.run import analyse_clip, read_clip
 from annulus.world import model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,10 +56,11 @@ def main() -> None:
     for w in sorted({1, a.workers}):
         if w > 1:
             t0 = time.perf_counter()
-            list(worker_pool(w).map(abs, range(w)))
+            list(local_pool(w).map(abs, range(w)))
             starts[w] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        raw, _ = read_clip(clip, spec, workers=w, progress=False)
+        raw, _ = read_clip(clip, spec, workers=w, progress=False,
+                           executor=local_pool(w) if w > 1 else None)
         analyse_clip(raw, spec, model("model3"))
         rates[w] = n / (time.perf_counter() - t0)
     print(f"clip {clip} ({n} frames)")

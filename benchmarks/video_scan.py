@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from annulus.footage.sidecar import read_sidecar
-from annulus.track.accuracy import compare
+from annulus.synth.truth import track_errors
 from annulus.track.run import track_clip
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +68,7 @@ def main() -> None:
     folder = out / "clips" / a.camera
     truth = pd.read_csv(out / "truth" / f"{a.camera}.csv", keep_default_na=False)
     png, _ = track_clip(folder, read_sidecar(folder), d.model, workers=1, progress=False)
-    base = compare(png.table, truth)["alpha_rms_deg"]
+    base = track_errors(png.table, truth)["alpha_rms_deg"]
     print(f"PNG clip: alpha_t RMS {base:.4f} deg")
     files = {int(f.stem.split("_")[1]): f for f in folder.glob("frame_*.png")}
     first_data = truth.frame[truth.segment == "data"].min()
@@ -84,7 +84,7 @@ def main() -> None:
             t = res.table.assign(frame=nums[res.table.frame.to_numpy()])
             m = t.merge(truth, on="frame", suffixes=("", "_true"))
             data = (m.segment == "data").to_numpy()
-            c = compare(t, truth)
+            c = track_errors(t, truth)
             note = next((n for n in res.notes if "not on the film" in n), "")
             print(f"{writer:13s} {part:5s} {path.stat().st_size / len(nums) / 1e3:6.1f} kB/frame"
                   f"  data ok {(m.status[data] == 'ok').sum()}/{data.sum()}"

@@ -108,8 +108,8 @@ def counted(monkeypatch):
     this process (no worker pool for the fits)."""
     import annulus.diagnose.select
     import annulus.match
+    import annulus.pipeline.executor
     import annulus.track.run
-    from annulus.cache import DropStages
 
     calls = {"track": [], "fit": 0, "diagnose": 0}
     # every clip's tracking starts with its plan (in this process, on either path)
@@ -131,7 +131,7 @@ def counted(monkeypatch):
     monkeypatch.setattr(annulus.track.run, "plan_clip", count_track)
     monkeypatch.setattr(annulus.match, "fit_drop", count_fit)
     monkeypatch.setattr(annulus.diagnose.select, "diagnose", count_diagnose)
-    monkeypatch.setattr(DropStages, "local_pool", lambda self: None)
+    monkeypatch.setattr(annulus.pipeline.executor, "warm", lambda executor: None)
     return calls
 
 
@@ -170,21 +170,19 @@ def test_changed_frame_retracks_only_its_clip(first_run, short_drop, tmp_path, c
             assert new == old, f
 
 
-def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_path,
-                                                  monkeypatch):
-    """From first_run's tracks, the fit and the diagnosis on the local worker pool (as with
-    --workers 2) and in this process (as with one): the same files as first_run's, byte for
-    byte."""
-    from annulus.cache import DropStages
-    from annulus.cli.drop import _speed
-    from annulus.diagnose.inputs import from_fused
-    from annulus.footage.manifest import read_manifest
+def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_path):
+    """From first_run's tracks, the pipeline's fit and diagnosis with their work on the
+    local worker pool (as with --workers 2) and in this process (as with one): the same
+    files as first_run's, byte for byte."""
+    from annulus.cache.store import StageCache
     from annulus.match.forward import drop_data
+    from annulus.pipeline import drop
+    from annulus.pipeline.executor import local_pool
+    from annulus.pipeline.stages import Stages
     from annulus.report.drop import diagnosis_document, fit_document, json_text
     from annulus.report.verdict import of_results
 
     submitted = []
-    real = DropStages.local_pool
 
     class Spy:
         def __init__(self, pool):
@@ -194,20 +192,18 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
             submitted.append(fn.__name__)
             return self.pool.submit(fn, *a, **kw)
 
-    monkeypatch.setattr(DropStages, "local_pool",
-                        lambda self: None if (p := real(self)) is None else Spy(p))
-    mf = short_drop / "manifest.toml"
-    m = read_manifest(mf, check_clips=False)
+    m = drop.read(short_drop / "manifest.toml")
     for pool in (True, False):
         cache = tmp_path / f"cache-{pool}"
         for part in ("track", "digests"):  # tracks only: fuse, fit and diagnose run again
             shutil.copytree(first_run / ".cache" / part, cache / part)
-        st = DropStages(cache, workers=2, progress=False, pool=pool)
-        fd = st.fuse(mf)
+        st = Stages(StageCache(cache), Spy(local_pool(2)) if pool else None, 2, False)
+        tracks, _, inputs, notes, missing = drop.start_tracks(m, st)()
+        fd = st.fuse(m, tracks, inputs, notes, missing)()
         data = drop_data(fd, m.model, m.density_slug_ft3)   # as annulus-drop makes it
-        st.prefetch_fit(data, profile=True)
-        diag = st.diagnose(from_fused(fd, m.model), speed_fps=_speed(fd.table, m.model))
-        fit = st.fit(data, profile=True)
+        fitted = st.fit(data, profile=True)
+        diag = drop.diagnosis(st, fd, m.model, drop.speed_fps(fd.table, m.model))
+        fit = fitted()
         assert [h[0] for h in st.cache.hits] == ["track", "track"]
         assert {mi[0] for mi in st.cache.misses} == {"fuse", "fit", "diagnose"}
         meta = {k: json.loads((first_run / "fit.json").read_text())[k] for k in META}

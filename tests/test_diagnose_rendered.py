@@ -10,7 +10,7 @@ import pytest
 
 from annulus.diagnose import diagnose
 from annulus.diagnose.inputs import from_fused
-from annulus.fuse.fuse import fuse_drop
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import description_from_dict
 from annulus.synth.drop import plan_drop, render_drop
 

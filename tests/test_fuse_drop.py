@@ -16,14 +16,14 @@ import pandas as pd
 import pytest
 
 from annulus.footage.sidecar import read_sidecar
-from annulus.fuse import FUSED_COLUMNS, fuse_drop, fuse_tracks
-from annulus.fuse.accuracy import truth_on
+from annulus.fuse import FUSED_COLUMNS, fuse_tracks
 from annulus.fuse.fuse import write_outputs
 from annulus.physics.effects import resolve_params
+from annulus.pipeline.drop import fuse_drop, track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
 from annulus.synth.scene import TOP_ORDER
-from annulus.track.run import track_clip
+from annulus.synth.truth import truth_on
 from annulus.world.registry import WORLD
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from annulus.fuse.fuse import fuse_drop
 from annulus.match import DropData, fit_drop
-from annulus.match.accuracy import CDYN_TOL, CMALPHA_TOL, score
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
+from annulus.synth.truth import CDYN_TOL, CMALPHA_TOL, fit_score
 
 ROOT = Path(__file__).resolve().parents[1]
 DROP = "model3_p132"
@@ -44,7 +44,7 @@ def test_clean_rendered_drop_meets_the_bars(rendered):
     assert data.t_s[0] <= 2.0 and data.t_s[-1] >= 8.3
     assert np.all(np.diff(data.t_s) < 0.015)
     assert fit.converged and not fit.warnings
-    s = score(fit, desc.Cdyn, desc.model.Cmalpha)
+    s = fit_score(fit, desc.Cdyn, desc.model.Cmalpha)
     # C_dyn with C_Lalpha at the table's value (the prior mean): within 0.005 of the truth
     assert abs(s["cdyn_cond_err"]) <= CDYN_TOL
     # the truth inside the fit's 2-sigma interval (C_Lalpha free under its prior)

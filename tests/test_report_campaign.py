@@ -59,15 +59,16 @@ def _result(did, mid, p, cdyn):
                           cdyn_given_clalpha={"clalpha": -0.6, "value": cdyn - 0.01,
                                               "sigma": 0.004, "slope": 0.2},
                           rms_deg=0.08, n=500, converged=True, warnings=())
-    return {"id": did, "model": mid, "fit": fit, "data": SimpleNamespace(p_sigma_rps=0.004),
-            "nominal_roll_rps": round(p, 1), "p_rps": p}
+    return SimpleNamespace(id=did, model=SimpleNamespace(id=mid), fit=fit,
+                           data=SimpleNamespace(p_sigma_rps=0.004), nominal_roll_rps=round(p, 1),
+                           diagnosis=None, verdict=None)
 
 
 def test_write_campaign_groups_by_model(tmp_path):
     results = [_result("drop15", "model1", 1.3, -0.15), _result("drop23", "model1", 0.65, -0.11),
                _result("drop14", "cone70", 1.32, -0.05)]
     for r in results:
-        r["folder"] = tmp_path / r["id"]
+        r.folder = tmp_path / r.id
     calls = []
 
     def fake_campaign(datas):

@@ -16,12 +16,11 @@ import pandas as pd
 import pytest
 
 from annulus.footage.sidecar import read_sidecar
-from annulus.fuse.accuracy import truth_on
 from annulus.fuse.fuse import fuse_tracks
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.accuracy import cg_truth
-from annulus.track.run import track_clip
+from annulus.synth.truth import cg_truth, truth_on
 from annulus.world.registry import model
 
 ROOT = Path(__file__).resolve().parents[1]

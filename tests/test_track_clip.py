@@ -13,10 +13,11 @@ import pytest
 
 from annulus.cli.track import main
 from annulus.footage.sidecar import read_sidecar
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.accuracy import compare
-from annulus.track.run import CHUNK, COLUMNS, STATUSES, track_clip
+from annulus.synth.truth import track_errors
+from annulus.track.run import CHUNK, COLUMNS, STATUSES
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -56,7 +57,7 @@ def _check(out, d, cam, limit):
     clip = out / "clips" / cam
     res, _ = track_clip(clip, read_sidecar(clip), d.model, workers=1, progress=False)
     truth = pd.read_csv(out / "truth" / f"{cam}.csv")
-    c = compare(res.table, truth)
+    c = track_errors(res.table, truth)
     assert c["n_ok"] >= 40
     assert c["alpha_rms_deg"] <= limit
     assert c["phase_rms_deg"] <= 2.0

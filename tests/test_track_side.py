@@ -16,11 +16,11 @@ from annulus.cli.track import main as track_main
 from annulus.footage.sidecar import read_sidecar
 from annulus.geometry.camera import Camera
 from annulus.geometry.silhouette import clip_rect, moments, outline
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import ClipRenderer, plan_drop, render_drop, side_view_interval
 from annulus.synth.scene import SideLook, surface_points_body
 from annulus.track.measure import measure_side
-from annulus.track.run import track_clip
 from annulus.track.side import (
     SIDE_COLUMNS,
     measure_silhouette,

@@ -14,10 +14,10 @@ import pytest
 
 from annulus.cli.track import main
 from annulus.footage.sidecar import read_sidecar
+from annulus.pipeline.drop import track_clip
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
-from annulus.track.accuracy import compare
-from annulus.track.run import track_clip
+from annulus.synth.truth import track_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 CAM = "mitchel10"
@@ -95,7 +95,7 @@ def test_video_measures_the_data_frames(clip, codec, part):
     unknown = [n for n in res.notes if "not on the film" in n]
     assert len(unknown) == 1 and "taken from the fall" in unknown[0]
     assert any(n.startswith("video: frames ") for n in res.notes)
-    c, c_png = compare(t, truth), compare(png.table, truth)
+    c, c_png = track_errors(t, truth), track_errors(png.table, truth)
     assert c["n_ok"] >= 0.95 * c_png["n_ok"]
     assert c["alpha_rms_deg"] <= 0.10   # the tracker's bar for the 10-in camera
 
@@ -110,7 +110,7 @@ def test_alpha_within_1p5x_of_the_png_clip(clip, codec):
     _, _, truth, png, _ = clip
     for part in ("reel", "data"):
         _, t = _tracked(clip, codec, part)
-        assert compare(t, truth)["alpha_rms_deg"] <= 1.5 * compare(png.table, truth)[
+        assert track_errors(t, truth)["alpha_rms_deg"] <= 1.5 * track_errors(png.table, truth)[
             "alpha_rms_deg"], part
 
 

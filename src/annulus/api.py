@@ -42,7 +42,7 @@ def track(clip: str | Path, camera: str | None = None, *, model: str | None = No
     from annulus.cli.track import model_for_clip
     from annulus.errors import InputError
     from annulus.footage.sidecar import camera_for_clip
-    from annulus.track.run import track_clip
+    from annulus.pipeline.drop import track_clip
 
     clip = Path(clip)
     if not clip.exists():
@@ -73,6 +73,8 @@ class Analysis:
         The answer: `print(r.verdict.text())`.
     report_path : Path
         report.md; the other files are beside it.
+    result : annulus.pipeline.DropResult
+        Everything each stage made, and the paths written.
     """
 
     id: str
@@ -83,6 +85,7 @@ class Analysis:
     verdict: Any
     report_path: Path
     folder: Path = field(repr=False)
+    result: Any = field(default=None, repr=False)
 
 
 def analyse(manifest: str | Path, out: str | Path | None = None, *, workers: int = 2,
@@ -105,8 +108,8 @@ def analyse(manifest: str | Path, out: str | Path | None = None, *, workers: int
     rerun : bool
         Also write the recording, drop.rrd.
     """
-    from annulus.cli.drop import analyse_drop
     from annulus.errors import InputError
+    from annulus.pipeline import run_drop
 
     manifest = Path(manifest)
     if not manifest.is_file():
@@ -116,10 +119,9 @@ def analyse(manifest: str | Path, out: str | Path | None = None, *, workers: int
     else:
         folder = Path(out)
         cache_dir = folder / ".cache" if cache else None
-    r = analyse_drop(manifest, folder, workers, rerun, cache_dir)
-    fd = r["fused"]
-    return Analysis(r["id"], {p: ct.table for p, ct in fd.cameras.items()}, fd.table,
-                    r["fit"], r["diagnosis"], r["verdict"], folder / "report.md", folder)
+    r = run_drop(manifest, folder, workers=workers, cache_dir=cache_dir, rerun=rerun)
+    return Analysis(r.id, r.tracks, r.fused.table, r.fit, r.diagnosis, r.verdict,
+                    folder / "report.md", folder, r)
 
 
 def simulate(model: str, roll_rps: float, cdyn: float, *, cmalpha: float | None = None,

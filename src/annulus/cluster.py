@@ -1,12 +1,10 @@
-"""annulus-drop's work on a Dask cluster (`annulus-drop ... --scheduler ADDRESS`).
+"""annulus-drop's Dask cluster (`annulus-drop ... --scheduler ADDRESS`): the connection.
 
-The unit of tracking work is the one the local processes run (`annulus.track.run`): each
-clip is planned on a worker (`plan_clip`: read up to its first readable frame), its frame
-ranges are measured as separate tasks (`_run_job` of a `_Job`, one per `CHUNK` frames, the
-split a local run makes, so the results are the same), and one more task puts them together
-(`track_plan`). Every clip of every drop is planned before any is waited for,
-so a campaign keeps all the cluster's workers busy; fits and diagnoses are submitted as soon
-as each drop's tracks are fused.
+The work itself runs through the client's `concurrent.futures` executor
+(`annulus.pipeline.executor.executor_for`), the same stages and the same split into tasks
+as a local run (`annulus.pipeline`), so the results are the same. Each clip is planned on
+the client (its first frames), its runs of `annulus.track.run.CHUNK` frames measured on the
+workers, and the fits of each drop after them.
 
 Workers read the clips at the paths the client gives: the footage must be at the same paths
 on every worker (a shared file system). Only the client writes: outputs and the stage cache
@@ -14,8 +12,6 @@ on every worker (a shared file system). Only the client writes: outputs and the 
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 from annulus.errors import InputError
 
@@ -38,39 +34,3 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S):
         why = (str(e).strip().splitlines() or [type(e).__name__])[0]
         raise InputError(f"cannot connect to a Dask scheduler at {address!r} ({why})",
                          field="--scheduler") from None
-
-
-def submit_plan(client, folder: str | Path, spec, workers: int):
-    """The future of the clip's ClipPlan (`annulus.track.run.plan_clip`)."""
-    import annulus.track.run as track_run
-
-    # always split (any workers > 1 does): the cluster measures the runs of frames in parallel
-    return client.submit(track_run.plan_clip, str(folder), spec, max(workers, 2), pure=False)
-
-
-def submit_rest(client, plans: dict, specs: dict, model) -> dict:
-    """For each finished plan (keyed as `plans`), its jobs and the task that joins them: the
-    futures of the ClipTracks, same keys. A failed plan is its own result (it raises)."""
-    from distributed import as_completed
-
-    import annulus.track.run as track_run
-
-    tag_of = {f.key: t for t, f in plans.items()}
-    out = {}
-    with client.as_current():
-        for fut in as_completed(list(plans.values())):
-            tag = tag_of[fut.key]
-            if fut.status != "finished":
-                out[tag] = fut
-                continue
-            jobs = fut.result().jobs
-            parts = client.map(track_run._run_job, list(jobs), pure=False) if jobs else []
-            out[tag] = client.submit(track_run.track_plan, fut, specs[tag], model, *parts,
-                                     pure=False)
-    return out
-
-
-def track_clip(client, folder: str | Path, spec, model, workers: int):
-    """One clip's ClipTrack computed on the cluster (as `track_run.track_clip`)."""
-    plans = {0: submit_plan(client, folder, spec, workers)}
-    return submit_rest(client, plans, {0: spec}, model)[0].result()

@@ -74,10 +74,10 @@ def _on_sigterm():
 
 
 def _end_pools() -> None:
-    """The reader pool's workers ended at once (not left to finish their frames)."""
-    run = sys.modules.get("annulus.track.run")
-    if run is not None:
-        run.end_pools()
+    """The worker pool's processes ended at once (not left to finish their frames)."""
+    executor = sys.modules.get("annulus.pipeline.executor")
+    if executor is not None:
+        executor.end_pools()
 
 
 def guarded(prog: str) -> Callable[[Callable[..., int]], Callable[..., int]]:

@@ -86,16 +86,16 @@ def main(argv: list[str] | None = None) -> int:
     desc = demo_description()
     print(cost_note(not (out / "manifest.toml").is_file()), file=sys.stderr)
     manifest_path = ensure_footage(desc, out, a.workers)
-    from annulus.cli.drop import analyse_drop
+    from annulus.pipeline import run_drop
 
     results = out / "results"
-    r = analyse_drop(manifest_path, results, a.workers, rerun=True)
-    fit = r["fit"]
+    r = run_drop(manifest_path, results, workers=a.workers, cache_dir=results / ".cache",
+                 rerun=True)
     sim = simulated_summary(desc)
-    print(f"drop {r['id']}: model {r['model']}, roll {fit.p_rps:.3f} rps")
+    print(f"drop {r.id}: model {r.model.id}, roll {r.fit.p_rps:.3f} rps")
     print("simulated alpha_t (deg) of the drop as described (its truth):")
     print("  " + "  ".join(f"t={t:.0f}s {a:.2f}" for t, a in zip(sim.t_s, sim.alpha_t_deg)))
     print(f"report: {results / 'report.md'}  recording: {results / 'drop.rrd'}")
     print()
-    print(r["verdict"].text(), end="")
+    print(r.verdict.text(), end="")
     return 0

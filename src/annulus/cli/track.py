@@ -82,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("stdout is closed: give --out", field="--out")
     spec = camera_for_clip(folder, a.camera)
     m = model_for_clip(clip, a.model)
+    from annulus.pipeline.drop import track_clip
     from annulus.progress import Progress
-    from annulus.track.run import track_clip
 
     # a bar on a terminal only: in logs and pipes stderr keeps to notes and errors (one
     # clip; annulus-drop's progress lines cover the minutes of a whole drop)
@@ -98,16 +98,9 @@ def main(argv: list[str] | None = None) -> int:
     else:
         sys.stdout.write(buf.getvalue())
     if a.rerun:
-        from annulus.viz import recording as rec_mod
+        from annulus.viz.write import write_clip_recording
 
-        rec = rec_mod.new_recording("annulus-track")
-        rec_mod.save(rec, a.rerun, rec_mod.track_blueprint([spec.profile]))
-        for row, jp in zip(res.table.to_dict("records"), jpegs):
-            rec_mod.log_frame(rec, spec.profile, row["t_s"], jp,
-                              row if row["status"] in ("ok", "partial") else None)
-        rec_mod.log_track_series(rec, res.table, spec.profile)
-        rec.flush()
-        rec.disconnect()  # the file closed, its footer written
+        write_clip_recording(a.rerun, res, jpegs)
     # notes after the outputs are out: a failed write is then the one line on stderr
     for n in res.notes:
         print(f"annulus-track: note: {n}", file=sys.stderr)

@@ -20,7 +20,8 @@ Stages (each takes the previous one's tables):
    step 2, speed from step 4); roll as the circular mean of the cameras' roll angles, p from
    its slope; the paper's quantities (`fuse.paper`).
 
-`fuse_drop(manifest)` runs it all; `fuse_tracks` starts from tracked clips.
+`fuse_tracks` starts from tracked clips; `annulus.pipeline.drop.fuse_drop(manifest)` tracks
+them first.
 """
 
 from __future__ import annotations
@@ -32,10 +33,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from annulus.errors import InputError
 from annulus.footage.atomic import write_text
-from annulus.footage.manifest import read_manifest
-from annulus.footage.sidecar import read_sidecar
 from annulus.fuse.overhead import FUSED_COLUMNS, fused_table, overhead_stage
 from annulus.fuse.paper import PaperQuantities, paper_quantities
 from annulus.fuse.stations import side_stations
@@ -182,36 +180,6 @@ def fuse_tracks(tracks: dict[str, ClipTrack], model: Model, release_height_ft: f
     cams.update(side_tracks)
     return FusedDrop(table, traj, cams, stations, bias, paper, used, tuple(notes),
                      ts["cg_corr_s"] if ts is not None else float("nan"))
-
-
-def fuse_drop(manifest_path: str | Path, workers: int = 1, progress: bool = False,
-              paper_from_s: float = 3.0) -> FusedDrop:
-    """Track every clip a drop manifest names and fuse them (see the module notes)."""
-    from annulus.track.run import track_clip
-
-    m = read_manifest(manifest_path, check_clips=False)
-    tracks, notes, missing = {}, [], []
-    for rel, folder in m.clip_dirs().items():
-        if not folder.is_dir():
-            notes.append(f"{rel}: clip folder missing, not used")
-            missing.append(rel)
-            continue
-        try:
-            spec = read_sidecar(folder)
-            ct, _ = track_clip(folder, spec, m.model, workers=workers, progress=progress)
-        except InputError as e:
-            notes.append(f"{rel}: not read ({e})")
-            missing.append(rel)
-            continue
-        tracks[spec.profile] = ct
-    if not tracks:
-        why = "; ".join(notes)
-        raise InputError("none of the manifest's clips could be read"
-                         + (f" ({why})" if why else ""), manifest_path)
-    fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3, paper_from_s,
-                     notes)
-    fd.used["missing"] = missing
-    return fd
 
 
 def bias_report(fd: FusedDrop) -> dict:

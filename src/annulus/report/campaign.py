@@ -38,19 +38,21 @@ def _est(e) -> dict:
     return {"value": float(e.value), "sigma": float(e.sigma)}
 
 
-def drop_rows(results: list[dict], out: Path) -> list[dict]:
+def drop_rows(results: list, out: Path) -> list[dict]:
+    """A row of campaign.json's cdyn_vs_roll per drop result (`annulus.pipeline.DropResult`:
+    id, model, fit, data, nominal_roll_rps, folder)."""
     rows = []
     for r in results:
-        fit, data = r["fit"], r["data"]
+        fit, data = r.fit, r.data
         cond = fit.cdyn_given_clalpha
-        folder = Path(r.get("folder", out / r["id"]))
+        folder = Path(r.folder)
         try:
             rel = folder.relative_to(out)
         except ValueError:
             rel = folder
-        rows.append({"drop": r["id"], "model": r["model"], "p_rps": float(fit.p_rps),
+        rows.append({"drop": r.id, "model": r.model.id, "p_rps": float(fit.p_rps),
                      "sigma_p_rps": float(getattr(data, "p_sigma_rps", math.nan)),
-                     "nominal_roll_rps": r.get("nominal_roll_rps"),
+                     "nominal_roll_rps": r.nominal_roll_rps,
                      "Cdyn": fit.params["Cdyn"].value, "sigma": fit.params["Cdyn"].sigma,
                      "Cdyn_given_CLalpha": {k: float(cond[k]) for k in ("clalpha", "value",
                                                                         "sigma")},
@@ -61,20 +63,20 @@ def drop_rows(results: list[dict], out: Path) -> list[dict]:
     return rows
 
 
-def campaign_fits(results: list[dict], fit_campaign) -> dict[str, dict]:
+def campaign_fits(results: list, fit_campaign) -> dict[str, dict]:
     """Per model: its drops and the campaign fit (None with a note when it has one drop or
     the fit fails). `fit_campaign(datas)` is the (cached) campaign fit."""
     from annulus.errors import InputError
 
     out: dict[str, dict] = {}
-    for mid in dict.fromkeys(r["model"] for r in results):
-        group = [r for r in results if r["model"] == mid]
-        entry: dict = {"drops": [r["id"] for r in group], "campaign_fit": None, "note": ""}
+    for mid in dict.fromkeys(r.model.id for r in results):
+        group = [r for r in results if r.model.id == mid]
+        entry: dict = {"drops": [r.id for r in group], "campaign_fit": None, "note": ""}
         if len(group) < 2:
             entry["note"] = "one drop: no campaign fit"
         else:
             try:
-                camp = fit_campaign([r["data"] for r in group])
+                camp = fit_campaign([r.data for r in group])
                 entry["campaign_fit"] = camp.to_json()
                 entry["result"] = camp
                 entry["note"] = f"C_dyn, C_malpha, C_Lalpha shared by {len(group)} drops"
@@ -85,18 +87,18 @@ def campaign_fits(results: list[dict], fit_campaign) -> dict[str, dict]:
     return out
 
 
-def campaign_diagnosis(group: list[dict]) -> dict | None:
+def campaign_diagnosis(group: list) -> dict | None:
     """Does C_dyn depend on roll rate, and does a Magnus moment explain it
     (`annulus.diagnose.campaign`)? From the drops' own diagnoses."""
     from annulus.diagnose.campaign import diagnose_campaign
 
-    diags = [r.get("diagnosis") for r in group]
+    diags = [r.diagnosis for r in group]
     if any(d is None or d.input is None for d in diags):
         return None
     return diagnose_campaign([d.input for d in diags], [d.baseline for d in diags])
 
 
-def write_campaign(out: Path, results: list[dict], fit_campaign, json_text) -> dict:
+def write_campaign(out: Path, results: list, fit_campaign, json_text) -> dict:
     """campaign.json, cdyn_vs_roll.png and campaign.md in out; returns the JSON document.
     `json_text(obj)` renders JSON (non-finite numbers as null)."""
     from annulus.report import figures
@@ -128,7 +130,7 @@ def write_campaign(out: Path, results: list[dict], fit_campaign, json_text) -> d
             "C_Lalpha at table value | baseline residual RMS (deg) | report |")
     lines = [title, "", f"![{fig.stem}]({fig.name})", "", caption, "", head,
              "|---|---|---|---|---|---|---|---|"]
-    verdicts = {r["id"]: r.get("verdict") for r in results}
+    verdicts = {r.id: r.verdict for r in results}
     for r in rows:
         c = r["Cdyn_given_CLalpha"]
         v = verdicts.get(r["drop"])

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from annulus.footage.atomic import write_text
-from annulus.report.verdict import Verdict, of_results
+from annulus.report.verdict import Verdict
 
 SCHEMA_VERSION = 1
 BASELINE = "baseline 6-DOF (WORLD.md's model, no effect)"
@@ -107,21 +107,35 @@ def describing_curves(fit, data, diag):
     return base, "baseline 6-DOF fit", None
 
 
+def write_tables(out: Path, fd) -> list[Path]:
+    """A fused drop's tables in `out`: tracks/<profile>.csv, fused.csv and bias.json
+    (`annulus.fuse.fuse.write_outputs`). Returns the paths written."""
+    from annulus.fuse.fuse import write_outputs
+
+    paths = [write_text(out / "tracks" / f"{p}.csv", ct.table.to_csv(
+        index=False, float_format="%.6g", lineterminator="\n")) for p, ct in fd.cameras.items()]
+    return paths + list(write_outputs(fd, out))
+
+
+def write_drop(r, digest: str | None) -> list[Path]:
+    """The rest of one drop's files in `r.folder`, from its result
+    (`annulus.pipeline.DropResult`): fit.json, diagnosis.json, the figures and report.md.
+    Returns the paths written."""
+    return write_drop_results(Path(r.folder), r.manifest, r.fused, r.fit, r.data,
+                              r.diagnosis, r.speed_fps, digest, r.verdict, r.curves)
+
+
 def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
-                       digest: str | None, curves=None) -> Verdict:
-    """fit.json, diagnosis.json, the figures and report.md of one drop in `out`; returns the
-    verdict (what the console prints last)."""
+                       digest: str | None, v: Verdict, curves) -> list[Path]:
+    """fit.json, diagnosis.json, the figures and report.md of one drop in `out`, opening
+    with the verdict `v`; returns the paths written."""
     from annulus.diagnose.residuals import body_lines_hz
-    from annulus.match import bracket_curves
     from annulus.match.forward import predict
     from annulus.report import figures
 
-    v = of_results(fit, diag, m.id)
     meta = metadata(m.id, m.model.id, digest)
-    write_text(out / "diagnosis.json", json_text(diagnosis_document(diag, meta, v)))
-    write_text(out / "fit.json", json_text(fit_document(fit, meta)))
-    if curves is None:
-        curves = bracket_curves(fit, data)
+    paths = [write_text(out / "diagnosis.json", json_text(diagnosis_document(diag, meta, v))),
+             write_text(out / "fit.json", json_text(fit_document(fit, meta)))]
     xi_model, label, xi_rejected = describing_curves(fit, data, diag)
     resid = data.xi_deg - predict(data, fit.theta)
     first = figures.verdict_figure(data.t_s, data.xi_deg, data.sigma_deg, xi_model, label,
@@ -154,9 +168,9 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
     lines += [f"Notes: {n}" for n in fd.notes] + [""]
     for path, text in figs:
         lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    lines += diagnosis_section(diag, m.model, speed_fps, out)
-    write_text(out / "report.md", "\n".join(lines))
-    return v
+    lines += diagnosis_section(diag, m.model, speed_fps, out, figs)
+    paths.append(write_text(out / "report.md", "\n".join(lines)))
+    return paths + [f for path, _ in [first, *figs] for f in (path, path.with_suffix(".pdf"))]
 
 
 def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
@@ -189,9 +203,10 @@ def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
     return lines
 
 
-def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
+def diagnosis_section(diag, model, V: float, out: Path, figs: list | None = None
+                      ) -> list[str]:
     """report.md's diagnosis: the named cause, the evidence, the gain, the candidates, and
-    the figure of both models against the measurement."""
+    the figure of both models against the measurement (appended to `figs`)."""
     from annulus.diagnose.residuals import body_lines_hz
     from annulus.diagnose.xifit import model_xi
     from annulus.report import figures
@@ -205,6 +220,8 @@ def diagnosis_section(diag, model, V: float, out: Path) -> list[str]:
     lines_hz = body_lines_hz(model, inp.data.p_rps, V)
     path, text = figures.diagnosis(inp.data.t_s, inp.data.xi_deg, xb, xe, diag.named_cause,
                                    lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
+    if figs is not None:
+        figs.append((path, text))
     out_lines = ["## Discrepancy diagnosis", "", f"Named cause: **{diag.named_cause}**.", "",
                  j["evidence"], ""]
     if j["gain"]:

@@ -8,11 +8,8 @@ the silhouette (`measure.measure_side`) and give the c.g.'s position (`annulus.t
 
 from __future__ import annotations
 
-import atexit
 import math
-import multiprocessing as mp
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -64,7 +61,8 @@ class ClipPlan:
     """A clip read up to its first readable frame, the rest split into `_Job`s: `rows` and
     `jpegs` of the frames read so far (all of them when `jobs` is empty) and the frame
     ranges left, each measured by `_run_job` anywhere (a local process or a Dask worker;
-    `annulus.cluster`). `join_clip` puts the results together in the order of `jobs`."""
+    `annulus.pipeline.executor`). `join_clip` puts the results together in the order of
+    `jobs`."""
     path: str
     n_frames: int
     rows: tuple
@@ -228,77 +226,26 @@ def join_clip(plan: ClipPlan, results) -> tuple[pd.DataFrame, list[bytes]]:
     return pd.DataFrame(rows), jpegs
 
 
-def _warm() -> None:
-    """A worker's start: import the readers and load their compiled kernels, once."""
-    from annulus.track.measure import warm_up
-    warm_up()
-
-
-_POOL: dict[int, ProcessPoolExecutor] = {}
-
-
-def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """This process's pool of `workers` reader processes, started once and kept for every
-    later clip (a spawned worker takes seconds to import and load the kernels)."""
-    pool = _POOL.get(workers)
-    if pool is None:
-        for old in _POOL.values():
-            old.shutdown(cancel_futures=True)
-        _POOL.clear()
-        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
-                                   initializer=_warm)
-        _POOL[workers] = pool
-    return pool
-
-
-def end_pool(pool: ProcessPoolExecutor) -> None:
-    """Shut an interrupted pool down now: its workers ended (not left to finish their runs
-    of frames after the command has gone), then joined."""
-    procs = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-    for p in procs:
-        p.join(5)
-
-
-def end_pools() -> None:
-    """Every pool of this process ended now (an interrupted command: ^C, SIGTERM)."""
-    for pool in list(_POOL.values()):
-        end_pool(pool)
-    _POOL.clear()
-
-
-@atexit.register
-def _close_pool() -> None:
-    for pool in _POOL.values():
-        pool.shutdown(cancel_futures=True)
-    _POOL.clear()
-
-
 def read_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool = False,
-              progress: bool = True) -> tuple[pd.DataFrame, list[bytes]]:
-    """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked)."""
+              progress: bool = True, executor=None) -> tuple[pd.DataFrame, list[bytes]]:
+    """Decode every frame once; measure it. Returns the raw table and JPEGs (if asked).
+    With workers > 1 the clip is split into runs of `CHUNK` frames, measured on `executor`
+    (a `concurrent.futures.Executor`; `annulus.pipeline.executor`) or else here in turn."""
     plan = plan_clip(path, spec, workers, jpeg, progress)
+    futures = [executor.submit(_run_job, job) for job in plan.jobs] if executor else []
     results = []
-    if plan.jobs:
-        pool = worker_pool(workers)
-        futures = [pool.submit(_run_job, job) for job in plan.jobs]
-        try:
-            for i, fut in enumerate(futures):
-                results.append(fut.result())
-                if _counts(progress):
-                    progress.update(len(plan.jobs[i].numbers))
-                elif progress:
-                    print(f"\r{Path(path).name}: {i + 1}/{len(plan.jobs)} chunks", end="",
-                          file=sys.stderr)
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            _POOL.pop(workers, None)   # a broken or interrupted pool is not reused
-            end_pool(pool)
-            raise
+    try:
+        for i, job in enumerate(plan.jobs):
+            results.append(futures[i].result() if futures else _run_job(job))
+            if _counts(progress):
+                progress.update(len(job.numbers))
+            elif progress:
+                print(f"\r{Path(path).name}: {i + 1}/{len(plan.jobs)} chunks", end="",
+                      file=sys.stderr)
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
     if progress and not _counts(progress):
         print(file=sys.stderr)
     return join_clip(plan, results)
@@ -403,13 +350,15 @@ def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model,
 
 
 def track_clip(path: str | Path, spec: CameraSpec, model: Model, workers: int = 1,
-               jpeg: bool = False, progress: bool = True) -> tuple[ClipTrack, list[bytes]]:
-    raw, jpegs = read_clip(path, spec, workers, jpeg, progress)
+               jpeg: bool = False, progress: bool = True, executor=None
+               ) -> tuple[ClipTrack, list[bytes]]:
+    """One clip's ClipTrack (and JPEGs in frame order); `read_clip` for the arguments."""
+    raw, jpegs = read_clip(path, spec, workers, jpeg, progress, executor)
     return finish_track(raw, jpegs, spec, model, path)
 
 
 def track_plan(plan: ClipPlan, spec: CameraSpec, model: Model, *results) -> ClipTrack:
-    """track_clip's ClipTrack from a plan and its jobs' results (`annulus.cluster`)."""
+    """track_clip's ClipTrack from a plan and its jobs' results (`annulus.pipeline`)."""
     raw, jpegs = join_clip(plan, results)
     return finish_track(raw, jpegs, spec, model, plan.path)[0]
 
