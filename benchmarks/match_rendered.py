@@ -13,7 +13,7 @@ models table's value, sigma 0.1).
 Per drop: the true C_dyn; the fitted C_dyn +- sigma, its error and whether the truth lies in
 the 2-sigma interval; C_dyn with C_Lalpha at the table's value (`cdyn_given_clalpha`) and its
 error (bar 0.005); the fitted C_Lalpha; C_malpha against the table's (bar 3 %); and pass or
-fail (`annulus.match.accuracy`).
+fail (`annulus.synth.truth.fit_score`).
 """
 
 from __future__ import annotations

@@ -148,8 +148,7 @@ def test_release_segment_alone_is_said_so(clip, tmp_path, capsys):
 def test_a_manifest_lists_a_video_clip(clip, tmp_path):
     """A clip folder holding a video is a manifest's clip like a folder of frames; the model
     is found from the manifest for the folder and for the video file in it."""
-    from annulus.cli.track import model_for_clip
-    from annulus.footage.manifest import read_manifest
+    from annulus.footage.manifest import model_for_clip, read_manifest
 
     _, _, _, _, videos = clip
     path = videos["mjpg", "data"][0]

@@ -39,8 +39,8 @@ def track(clip: str | Path, camera: str | None = None, *, model: str | None = No
     DataFrame
         A row per frame; docs/outputs.md lists the columns (tracks/*.csv).
     """
-    from annulus.cli.track import model_for_clip
     from annulus.errors import InputError
+    from annulus.footage.manifest import model_for_clip
     from annulus.footage.sidecar import camera_for_clip
     from annulus.pipeline.drop import track_clip
 

@@ -157,3 +157,32 @@ def write_manifest(path: str | Path, m: Manifest) -> Path:
     from annulus.footage.atomic import write_text
 
     return write_text(path, tomli_w.dumps(manifest_dict(m)))
+
+
+def model_for_clip(clip: Path, model_id: str | None) -> Model:
+    """--model, else the model of a manifest up to two folders above that names this clip
+    (or, for a video file, the folder holding it)."""
+    if model_id:
+        try:
+            return model(model_id)
+        except InputError as e:
+            raise InputError(e.reason, field="--model") from None
+    clip = safe_resolve(clip)
+    names = {clip, clip.parent} if clip.is_file() else {clip}  # a video in its clip folder
+    unread = []  # manifests (TOML files with [drop] and [clips]) that could not be read
+    for folder in (clip.parent, clip.parent.parent, clip.parent.parent.parent):
+        for mf in sorted(folder.glob("*.toml")):
+            try:
+                m = read_manifest(mf, check_clips=False)
+            except InputError as e:
+                try:
+                    looks = {"drop", "clips"} <= set(load_toml(mf))
+                except InputError:
+                    looks = False
+                if looks:
+                    unread.append(str(e))
+                continue
+            if any(safe_resolve(m.folder / c) in names for c in (*m.top, *m.side)):
+                return m.model
+    why = f" (not read: {unread[0]})" if unread else ""
+    raise InputError(f"no drop manifest names this clip{why}: give --model", clip)

@@ -4,7 +4,8 @@ every drop, then each model's campaign fit). The command line, the Python API an
 path all call these; `stages` puts the cache around each stage and `executor` says where
 its parallel work runs (docs/architecture.md)."""
 
-from annulus.pipeline.campaign import CampaignResult, run_campaign
-from annulus.pipeline.drop import DropResult, run_drop
+from annulus.pipeline.campaign import run_campaign
+from annulus.pipeline.drop import run_drop
+from annulus.pipeline.result import CampaignResult, DropResult
 
 __all__ = ["CampaignResult", "DropResult", "run_campaign", "run_drop"]

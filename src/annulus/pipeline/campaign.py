@@ -8,21 +8,12 @@ workers stay busy across drops.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import annulus.pipeline.executor as ex
 from annulus.pipeline import drop
+from annulus.pipeline.result import CampaignResult
 from annulus.pipeline.stages import Stages
-
-
-@dataclass(frozen=True)
-class CampaignResult:
-    """The drops' results (in the order given) and campaign.json's document."""
-
-    drops: tuple[drop.DropResult, ...]
-    document: dict
-    folder: Path
 
 
 def analyse(manifests: list, out: Path, st: Stages, rerun: bool = False) -> CampaignResult:
