@@ -25,7 +25,8 @@ def stage_key(stage: str, material: Any, code: tuple[str, ...]) -> str:
 def cached(cache: StageCache, stage: str, code: tuple[str, ...], start: Starter,
            material: Callable[..., Any], store: Callable[[Any], Any] | None = None,
            restore: Callable[..., Any] | None = None,
-           about: Callable[..., dict] | None = None) -> Starter:
+           about: Callable[..., dict] | None = None,
+           label: Callable[..., str] | None = None) -> Starter:
     """`start` behind `cache` under `stage`.
 
     Parameters
@@ -36,8 +37,9 @@ def cached(cache: StageCache, stage: str, code: tuple[str, ...], start: Starter,
     store, restore : callable, optional
         The result to its stored form, and back (``restore(stored, *args, **kw)``).
     about : callable, optional
-        (the stage's arguments) -> a dict stored beside the entry; its first value names
-        the entry in the "reused" message.
+        (the stage's arguments) -> a dict stored beside the entry.
+    label : callable, optional
+        (the stage's arguments) -> what the "reused" message names (a camera, a drop).
     """
     def starter(*args, **kw) -> Callable[[], Any]:
         mat = material(*args, **kw) if cache.enabled else None
@@ -46,7 +48,7 @@ def cached(cache: StageCache, stage: str, code: tuple[str, ...], start: Starter,
         if key is not None:
             hit = cache.get(stage, key)
             if hit is not None:
-                name = next(iter(info.values()), None)
+                name = label(*args, **kw) if label is not None else ""
                 cache.log(f"annulus-drop: {stage}{f' ({name})' if name else ''} reused from "
                           "the cache")
                 value = restore(hit, *args, **kw) if restore is not None else hit

@@ -62,10 +62,11 @@ class Stages:
                             lambda folder, spec, model, digest, bar: digest and {
                                 "clip": digest, "spec": spec, "model": model},
                             about=lambda folder, spec, *_: {"profile": spec.profile,
-                                                            "clip": str(folder)})
+                                                            "clip": str(folder)},
+                            label=lambda folder, spec, *_: spec.profile)
         self._split = split
         self.fuse = cached(c, "fuse", FUSE_CODE, _later_here(_fuse), _fuse_material,
-                           about=lambda m, *_: {"drop": m.id})
+                           about=lambda m, *_: {"drop": m.id}, label=lambda m, *_: m.id)
         self.fit = cached(c, "fit", FIT_CODE, self._fit_start,
                           lambda data, **o: {"data": data, "options": o},
                           about=lambda data, **o: {"model": data.model.id, "n": data.n})
