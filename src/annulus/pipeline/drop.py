@@ -23,7 +23,7 @@ import numpy as np
 import annulus.pipeline.executor as ex
 from annulus.errors import InputError
 from annulus.pipeline.result import DropResult
-from annulus.pipeline.stages import Stages
+from annulus.pipeline.stages import Stages, track_material
 
 
 def read(manifest_path: str | Path):
@@ -79,8 +79,7 @@ def start_tracks(m, st: Stages) -> Callable[[], tuple]:
                     inputs.append([rel, f"error: {e}"])
                     continue
                 clips[spec.profile] = folder
-                inputs.append([rel, digest and {"clip": digest, "spec": spec,
-                                                "model": m.model}])
+                inputs.append([rel, track_material(digest, spec, m.model)])
         except BaseException:
             bar.abandon()
             raise

@@ -57,14 +57,14 @@ class Stages:
 
     def __post_init__(self):
         self.cache.log = self.say
-        c, split = self.cache, self.workers > 1 or self.executor is not None
+        c = self.cache
+        self._split = self.workers > 1 or self.executor is not None
         self.track = cached(c, "track", TRACK_CODE, self._track_start,
-                            lambda folder, spec, model, digest, bar: digest and {
-                                "clip": digest, "spec": spec, "model": model},
+                            lambda folder, spec, model, digest, bar:
+                                track_material(digest, spec, model),
                             about=lambda folder, spec, *_: {"profile": spec.profile,
                                                             "clip": str(folder)},
                             label=lambda folder, spec, *_: spec.profile)
-        self._split = split
         self.fuse = cached(c, "fuse", FUSE_CODE, _later_here(_fuse), _fuse_material,
                            about=lambda m, *_: {"drop": m.id}, label=lambda m, *_: m.id)
         self.fit = cached(c, "fit", FIT_CODE, self._fit_start,
@@ -132,6 +132,11 @@ class Stages:
         import annulus.match
 
         return ex.later(self.executor, annulus.match.fit_campaign, datas, **options)
+
+
+def track_material(digest: str | None, spec, model) -> dict | None:
+    """What a clip's track is keyed by (None: a clip not hashed, tracked uncached)."""
+    return None if digest is None else {"clip": digest, "spec": spec, "model": model}
 
 
 def _count(bar, n: int, _future) -> None:
