@@ -198,8 +198,7 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
         for part in ("track", "digests"):  # tracks only: fuse, fit and diagnose run again
             shutil.copytree(first_run / ".cache" / part, cache / part)
         st = Stages(StageCache(cache), Spy(local_pool(2)) if pool else None, 2, False)
-        tracks, _, inputs, notes, missing = drop.start_tracks(m, st)()
-        fd = st.fuse(m, tracks, inputs, notes, missing)()
+        fd = st.fuse(m, drop.start_tracks(m, st)())()
         data = drop_data(fd, m.model, m.density_slug_ft3)   # as annulus-drop makes it
         fitted = st.fit(data, profile=True)
         diag = drop.diagnosis(st, fd, m.model, drop.speed_fps(fd.table, m.model))

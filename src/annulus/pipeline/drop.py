@@ -22,7 +22,7 @@ import numpy as np
 
 import annulus.pipeline.executor as ex
 from annulus.errors import InputError
-from annulus.pipeline.result import DropResult
+from annulus.pipeline.result import DropResult, Tracked
 from annulus.pipeline.stages import Stages, track_material
 
 
@@ -38,10 +38,9 @@ def read(manifest_path: str | Path):
     return m
 
 
-def start_tracks(m, st: Stages) -> Callable[[], tuple]:
-    """Start tracking every clip of the manifest; the thunk gives (tracks by profile, clip
-    folders by profile, the fusion's input list, notes, missing clips). A clip that cannot
-    be read is a note, not an error."""
+def start_tracks(m, st: Stages) -> Callable[[], Tracked]:
+    """Start tracking every clip of the manifest; the thunk waits for them (`Tracked`). A
+    clip that cannot be read is a note, not an error."""
     from annulus.footage.sidecar import read_sidecar
     from annulus.progress import Progress
 
@@ -88,7 +87,7 @@ def start_tracks(m, st: Stages) -> Callable[[], tuple]:
             why = "; ".join(notes)
             raise InputError("none of the manifest's clips could be read"
                              + (f" ({why})" if why else ""), m.path)
-        return tracks, clips, inputs, notes, missing
+        return Tracked(tracks, clips, inputs, notes, missing)
     return collect
 
 
@@ -107,8 +106,7 @@ def fuse_drop(manifest_path: str | Path, workers: int = 1, progress: bool = Fals
 
     st = Stages(StageCache(None), ex.executor_for(workers), workers, progress)
     m = read(manifest_path)
-    tracks, _, inputs, notes, missing = start_tracks(m, st)()
-    return st.fuse(m, tracks, inputs, notes, missing)()
+    return st.fuse(m, start_tracks(m, st)())()
 
 
 def speed_fps(table, model) -> float:
@@ -130,7 +128,7 @@ def diagnosis(st: Stages, fd, model, speed: float):
     return st.diagnose(from_fused(fd, model), speed_fps=speed)()
 
 
-def analyse(m, out: Path, st: Stages, tracked: Callable[[], tuple] | None = None,
+def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = None,
             rerun: bool = False) -> DropResult:
     """The drop of manifest `m` from footage to the files in `out` (`tracked`: its
     `start_tracks`, when a campaign started them already)."""
@@ -141,8 +139,8 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], tuple] | None = None
 
     say = st.say
     say(f"annulus-drop: {m.id}: tracking and fusing")
-    tracks, clips, inputs, notes, missing = (tracked or start_tracks(m, st))()
-    fd = st.fuse(m, tracks, inputs, notes, missing)()
+    tr = (tracked or start_tracks(m, st))()
+    fd = st.fuse(m, tr)()
     tables = write_tables(out, fd)   # before the fit: the tables stand if it fails
     data = drop_data(fd, m.model, m.density_slug_ft3)
     say(f"annulus-drop: {m.id}: fitting the 6-DOF to {data.n} fused samples")
@@ -152,7 +150,7 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], tuple] | None = None
     diag = diagnosis(st, fd, m.model, speed)
     fit = fitted()
     r = DropResult(m, fd, data, fit, diag, of_results(fit, diag, m.id), speed,
-                   bracket_curves(fit, data), out, tuple(tables), clips)
+                   bracket_curves(fit, data), out, tuple(tables), tr.clips)
     return write(r, st, rerun)
 
 

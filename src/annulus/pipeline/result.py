@@ -8,6 +8,31 @@ from pathlib import Path
 
 
 @dataclass(frozen=True)
+class Tracked:
+    """Stage 1's result for one drop: what fusion takes.
+
+    Attributes
+    ----------
+    tracks : dict of str to annulus.track.run.ClipTrack
+        Each clip read, by camera profile.
+    clips : dict of str to Path
+        Their folders, by profile.
+    inputs : list of [str, dict or str]
+        Per clip of the manifest (its path as written there): its track's cache material
+        (`annulus.pipeline.stages.track_material`), or "missing", or "error: ..." (the
+        fusion's cache key).
+    notes, missing : list of str
+        Why a clip was not used; the clips not used.
+    """
+
+    tracks: dict
+    clips: dict
+    inputs: list
+    notes: list
+    missing: list
+
+
+@dataclass(frozen=True)
 class DropResult:
     """One analysed drop: what each stage made, and the files written.
 

@@ -5,8 +5,8 @@
 What each stage's result is keyed by (besides the digest of the code it runs):
 
 - track: the clip's content (`annulus.cache.store.clip_digest`), its CameraSpec, the model;
-- fuse: each clip's track material (or why it is missing), the manifest's fields (not its
-  path), paper_from_s;
+- fuse: each clip's track material (or why it is missing: `Tracked.inputs`), the
+  manifest's fields (not its path), paper_from_s;
 - fit: the DropData (fused samples, model, roll rate) and the fit options;
 - diagnose: the DiagnosisInput and the speed (`annulus.cache.diagnosis`: its stored form);
 - campaign: the drops' DropData and the options.
@@ -26,6 +26,7 @@ from annulus.cache.store import StageCache, clip_digest
 from annulus.cache.wrap import cached
 from annulus.errors import computing
 from annulus.footage.manifest import Manifest
+from annulus.pipeline.result import Tracked
 
 BASE = ("__init__.py", "errors.py", "cache")
 TRACK_CODE = (*BASE, "track", "geometry", "footage", "world", "physics")
@@ -149,24 +150,22 @@ def _later_here(fn: Callable) -> Callable:
     return lambda *a, **kw: (lambda: fn(*a, **kw))
 
 
-def _fuse(m: Manifest, tracks: dict, inputs: list, notes: list, missing: list,
-          paper_from_s: float = 3.0):
+def _fuse(m: Manifest, tr: Tracked, paper_from_s: float = 3.0):
     from annulus.fuse.fuse import fuse_tracks
 
     # the manifest's numbers beyond what the trajectory fit can take: one line naming it
     with computing("fusing the tracks", "drop", m.path):
-        fd = fuse_tracks(tracks, m.model, m.release_height_ft, m.density_slug_ft3,
-                         paper_from_s, notes)
-    fd.used["missing"] = missing
+        fd = fuse_tracks(tr.tracks, m.model, m.release_height_ft, m.density_slug_ft3,
+                         paper_from_s, tr.notes)
+    fd.used["missing"] = list(tr.missing)
     return fd
 
 
-def _fuse_material(m: Manifest, tracks: dict, inputs: list, notes: list, missing: list,
-                   paper_from_s: float = 3.0):
-    if any(k is None for _, k in inputs):
+def _fuse_material(m: Manifest, tr: Tracked, paper_from_s: float = 3.0):
+    if any(k is None for _, k in tr.inputs):
         return None
-    return {"clips": inputs, "manifest": dataclasses.replace(m, path=None),
-            "paper_from_s": paper_from_s, "notes": notes}
+    return {"clips": tr.inputs, "manifest": dataclasses.replace(m, path=None),
+            "paper_from_s": paper_from_s, "notes": tr.notes}
 
 
 def _storable(diag):
