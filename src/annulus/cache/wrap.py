@@ -18,7 +18,7 @@ from annulus.cache.store import StageCache, code_digest, key_of
 Starter = Callable[..., Callable[[], Any]]
 
 
-def stage_key(stage: str, material: Any, code: tuple[str, ...]) -> str:
+def _key(stage: str, material: Any, code: tuple[str, ...]) -> str:
     return key_of({"stage": stage, "code": code_digest(code), "material": material})
 
 
@@ -43,7 +43,7 @@ def cached(cache: StageCache, stage: str, code: tuple[str, ...], start: Starter,
     """
     def starter(*args, **kw) -> Callable[[], Any]:
         mat = material(*args, **kw) if cache.enabled else None
-        key = None if mat is None else stage_key(stage, mat, code)
+        key = None if mat is None else _key(stage, mat, code)
         info = about(*args, **kw) if about is not None else {}
         if key is not None:
             hit = cache.get(stage, key)
