@@ -9,7 +9,7 @@ Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulu
   tracking on the 2-worker pool against the same one-process decode);
 - tracking a whole drop's clips on a Dask LocalCluster of 2 worker processes against 1
   (`annulus.pipeline`'s tracking on the cluster's executor, as annulus-drop --scheduler runs it), timed after
-  the cluster is up and each worker warmed (`annulus.track.measure.warm_up`); the start-up
+  the cluster is up and each worker warmed (`annulus.track.top.measure.warm_up`); the start-up
   is printed apart;
 - one simulated 6-DOF drop (release to net) and one single-drop fit (`annulus.match.fit_drop`
   on `annulus.match.synthetic_track`), after a warm-up call each;
@@ -70,7 +70,7 @@ def _track_on_cluster(clips: dict, model, n_workers: int) -> tuple[float, float]
     from annulus.cache.store import StageCache
     from annulus.pipeline.executor import executor_for
     from annulus.pipeline.stages import Stages
-    from annulus.track.measure import warm_up
+    from annulus.track.top.measure import warm_up
 
     t0 = time.perf_counter()
     with LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
@@ -228,7 +228,7 @@ def main() -> None:
         assert code == 0, code
         rec = _recording_s(results[0], Path(tmp))
     rows.append((f"annulus-drop end to end / decode all {n_all} frames",
-                 f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.5x"))
+                 f"{e2e:.1f} s / {dec_all:.1f} s = {e2e / dec_all:.2f}x", "<= 1.2x"))
     rows += _breakdown(seen, e2e)
     rows.append(("  rerun recording (--rerun; not in the end to end)", f"{rec:.2f} s", ""))
 

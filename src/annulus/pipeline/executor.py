@@ -24,7 +24,7 @@ _POOL: dict[int, ProcessPoolExecutor] = {}
 
 def _warm() -> None:
     """A worker's start: import the readers and load their compiled kernels, once."""
-    from annulus.track.measure import warm_up
+    from annulus.track.top.measure import warm_up
     warm_up()
 
 

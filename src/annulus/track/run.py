@@ -3,7 +3,7 @@
 Stages: frames -> image measurements and mark levels (per frame, in workers) -> the camera's
 clock (timing and release lamps) -> status per frame -> perspective geometry -> table.
 Top cameras measure the base (`measure.measure_top`) and give attitude; side cameras measure
-the silhouette (`measure.measure_side`) and give the c.g.'s position (`annulus.track.side`).
+the silhouette (`side.measure.measure_side`) and give the c.g.'s position (`annulus.track.side.silhouette`).
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ import numpy as np
 import pandas as pd
 
 from annulus.errors import InputError
-from annulus.footage.frames import Frame, FrameSource
+from annulus.footage.frames import Frame, FrameSource, prefetched
 from annulus.geometry.camera import Camera
 from annulus.track import marks
 from annulus.track.clock import Clock, fit_clock
 from annulus.track.consistency import model_notes, numbering_notes
-from annulus.track.geometry import flight_path_angles, frame_attitude
+from annulus.track.top.geometry import flight_path_angles, frame_attitude
 from annulus.world.registry import CameraSpec, Model
 
 COLUMNS = ["frame", "t_s", "status", "cx_px", "cy_px", "a_px", "b_px", "theta_deg",
@@ -72,7 +72,8 @@ class ClipPlan:
 
 def _measure(frame: Frame, job: _Job, prior):
     """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
-    from annulus.track.measure import measure_side, measure_top  # the image readers
+    from annulus.track.side.measure import measure_side  # the image readers
+    from annulus.track.top.measure import measure_top
 
     row: dict = {"frame": frame.number, "problem": frame.problem}
     img = frame.image
@@ -109,7 +110,7 @@ def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
         frames = src.iter_numbers(set(job.numbers))
     prior = None
     out = []
-    for i, fr in enumerate(frames):
+    for i, fr in enumerate(prefetched(frames)):
         if i % CHUNK == 0:   # a video's last run may go on past CHUNK frames
             prior = None
         row, prior, jpeg = _measure(fr, job, prior)
@@ -172,7 +173,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
     ref = None
     if first.image is not None:
         if spec.kind == "side":
-            from annulus.track.side_weave import reference
+            from annulus.track.side.weave import reference
         else:
             from annulus.track.weave import reference
         ref = reference(first.image, spec.intrinsics.picture_columns,
@@ -197,7 +198,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         progress.update(len(rows))
     if workers <= 1 or not rest:
         prior = None
-        for i, fr in enumerate(it):
+        for i, fr in enumerate(prefetched(it)):   # decoded ahead in a reader thread
             if i % CHUNK == 0:
                 prior = None
             row, prior, jp = _measure(fr, job0, prior)
@@ -302,7 +303,7 @@ def timeline(raw: pd.DataFrame, spec: CameraSpec, release: np.ndarray | None = N
 
 
 def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
-    from annulus.track.measure import to_mean_gate
+    from annulus.track.top.measure import to_mean_gate
 
     raw = to_mean_gate(raw, spec.intrinsics.principal_point_px)
     use = raw.status.isin(["ok", "partial"]).to_numpy()
@@ -317,7 +318,7 @@ def _top_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataF
 
 
 def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.DataFrame:
-    from annulus.track.side import SIDE_COLUMNS, side_geometry
+    from annulus.track.side.silhouette import SIDE_COLUMNS, side_geometry
 
     for c in ("cu_px", "cv_px", "sig_cu_px", "sig_cv_px", "area_px"):
         if c not in raw:
@@ -332,7 +333,7 @@ def _side_geometry(raw: pd.DataFrame, spec: CameraSpec, model: Model) -> pd.Data
 def analyse_clip(raw: pd.DataFrame, spec: CameraSpec, model: Model,
                  release: np.ndarray | None = None) -> ClipTrack:
     """Clock, status and geometry for one clip's raw measurements. Top cameras: the table of
-    `COLUMNS` (attitude); side cameras: `annulus.track.side.SIDE_COLUMNS` (c.g. position in
+    `COLUMNS` (attitude); side cameras: `annulus.track.side.silhouette.SIDE_COLUMNS` (c.g. position in
     the plane through the drop line, body axis taken as straight down). `release`: see
     `timeline`."""
     raw, clock, notes = timeline(raw, spec, release)
