@@ -135,13 +135,13 @@ def _breakdown(seen: dict, total: float) -> list[tuple[str, str, str]]:
 
 
 def _recording_s(result, out: Path) -> float:
-    from annulus.pipeline.drop import _extended
+    from annulus.pipeline.drop import extended_sim
     from annulus.pipeline.executor import local_pool, warm
     from annulus.viz.write import write_drop_recording
 
     t = time.perf_counter()
     write_drop_recording(out / "drop.rrd", result, warm(local_pool(2)),
-                         *(_extended(result.diagnosis) or ()))
+                         *(extended_sim(result.diagnosis) or ()))
     return time.perf_counter() - t
 
 

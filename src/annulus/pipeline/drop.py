@@ -164,13 +164,13 @@ def write(r: DropResult, st: Stages, rerun: bool) -> DropResult:
     if rerun:
         from annulus.viz.write import write_drop_recording
 
-        ext = _extended(r.diagnosis)
+        ext = extended_sim(r.diagnosis)
         paths.append(write_drop_recording(r.folder / "drop.rrd", r, ex.warm(st.executor),
                                           *(ext or ())))
     return replace(r, paths=tuple(paths))
 
 
-def _extended(diag):
+def extended_sim(diag):
     """(observables every 10 ms, label) of the extended model over the diagnosis's data, or
     None when no cause with a fit of its own is named."""
     if diag is None or diag.extended is None or diag.extended.fit is None \
