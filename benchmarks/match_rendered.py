@@ -26,12 +26,12 @@ import time
 from pathlib import Path
 
 from annulus.footage.manifest import read_manifest
-from annulus.fuse.accuracy import compare
-from annulus.fuse.fuse import fuse_drop
 from annulus.match.fit import fit_drop
 from annulus.match.forward import drop_data
+from annulus.pipeline.drop import fuse_drop
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
+from annulus.synth.truth import fused_errors
 
 ROOT = Path(__file__).resolve().parents[1]
 SETS = ("clean", "offtable")
@@ -63,7 +63,7 @@ def run_drop(name: str, work: Path, workers: int) -> dict:
     r["cdyn_z"] = r["cdyn_err"] / r["cdyn_sigma"] if r["cdyn_sigma"] > 0 else math.inf
     for k in PCT_TOL:
         r[f"{k}_err_pct"] = 100 * (fit.value(k) / sp.coeff(k) - 1)
-    c = compare(fd, out / "truth", sp.coeff("Cmalpha"))
+    c = fused_errors(fd, out / "truth", sp.coeff("Cmalpha"))
     r["speed_rms_pct"] = c.get("speed_rms_err_pct", math.nan)
     r["pass"] = bool(abs(r["cdyn_err"]) <= CDYN_TOL and r["cdyn_sigma"] <= CDYN_SIGMA_MAX
                      and abs(r["cdyn_z"]) <= Z_MAX and fit.converged

@@ -27,7 +27,8 @@ from pathlib import Path
 
 from annulus.footage.frames import FrameSource
 from annulus.footage.sidecar import read_sidecar
-from annulus.track.run import analyse_clip, read_clip, worker_pool
+from annulus.pipeline.executor import local_pool
+from annulus.track.run import analyse_clip, read_clip
 from annulus.world import model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,7 +102,8 @@ def _decode(clip: Path) -> tuple[float, float]:
 def _track(clip: Path, spec, workers: int) -> tuple[float, float]:
     """(wall, CPU) seconds to track the clip; CPU is this process's (all its threads)."""
     t0, c0 = time.perf_counter(), time.process_time()
-    raw, _ = read_clip(clip, spec, workers=workers, progress=False)
+    raw, _ = read_clip(clip, spec, workers=workers, progress=False,
+                       executor=local_pool(workers) if workers > 1 else None)
     run = importlib.import_module("annulus.track.run")
     run.analyse_clip(raw, spec, model("model3"))
     return time.perf_counter() - t0, time.process_time() - c0
@@ -128,7 +130,7 @@ def main() -> None:
     for w in ws:
         if w > 1:
             t0 = time.perf_counter()
-            list(worker_pool(w).map(abs, range(w)))
+            list(local_pool(w).map(abs, range(w)))
             starts[w] = time.perf_counter() - t0
     raw, _ = read_clip(clip, spec, workers=1, progress=False)   # warm: kernels, file cache
     analyse_clip(raw, spec, model("model3"))
