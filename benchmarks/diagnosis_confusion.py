@@ -12,10 +12,15 @@ size drawn within its range, for each seed; a pair is named right when `named_ca
 both (either order). The single effects at the three sizes and clean drops (`none`, every
 release with a transverse rate drawn up to 0.04 rad/s) run alongside. Prints the pairs'
 confusion (what each pair was named), the share right, the singles' accuracy and the false
-alarms; ``--markdown`` prints the pairs' table for docs/diagnosis.md.
+alarms; ``--markdown`` prints the pairs' table for docs/diagnosis.md. With ``--off-table`` every
+body departs from the models table (C_D, C_Lalpha, C_malpha drawn within WORLD.md's +-6, 30,
+10 %). Every drop carries the fused c.g. path and the fall, from which the diagnosis measures
+C_D and C_Lalpha (annulus.diagnose.aero). The final model's C_dyn against the truth is
+summarised: within 0.01, and within 2.5 sigma.
 
     python benchmarks/diagnosis_confusion.py [--seeds 3] [--workers 2]
     python benchmarks/diagnosis_confusion.py --pairs [--seeds 3] [--workers 2] [--markdown]
+        [--off-table]
 """
 
 from __future__ import annotations
@@ -35,14 +40,23 @@ from annulus.physics.effects import EFFECTS
 SIZES = (0.0, 0.5, 1.0)
 
 
+def _cdyn(d, truth, out):
+    fit = d.extended.fit if d.extended is not None and d.extended.fit is not None \
+        else d.baseline
+    out["C_dyn"] = truth["Cdyn"]
+    out["C_dyn_fit"], out["C_dyn_sigma"] = fit.cdyn
+    return out
+
+
 def one(job):
-    effect, size, seed = job
-    inp, truth = hidden_effect_drop(effect, size, seed)
+    effect, size, seed, off = job
+    inp, truth = hidden_effect_drop(effect, size, seed, off_table=off)
     t0 = time.perf_counter()
     d = diagnose(inp)
     dt = time.perf_counter() - t0
     named = "+".join(d.named_causes) or "none"
-    out = {"effect": effect, "size": size, "seed": seed, "named": named, "s": dt}
+    out = _cdyn(d, truth, {"effect": effect, "size": size, "seed": seed, "named": named,
+                           "s": dt})
     if d.extended is not None and d.named_cause == effect:
         sp = EFFECTS[effect].size_param
         got = d.extended.size.get(sp)
@@ -55,25 +69,36 @@ def one(job):
 
 
 def one_pair(job):
-    pair, seed = job
+    pair, seed, off = job
     rng = np.random.default_rng(seed)
     fracs = tuple(float(x) for x in rng.uniform(0, 1, len(pair)))
-    inp, truth = hidden_effects_drop(pair, fracs, seed)
+    inp, truth = hidden_effects_drop(pair, fracs, seed, off_table=off)
     t0 = time.perf_counter()
     d = diagnose(inp)
-    out = {"pair": pair, "seed": seed, "fracs": fracs, "named": tuple(d.named_causes),
-           "s": time.perf_counter() - t0, "C_dyn": truth["Cdyn"]}
-    if d.extended is not None and d.extended.fit is not None:
-        out["C_dyn_fit"], out["C_dyn_sigma"] = d.extended.fit.cdyn
-    return out
+    return _cdyn(d, truth, {"pair": pair, "seed": seed, "fracs": fracs,
+                            "named": tuple(d.named_causes), "s": time.perf_counter() - t0})
+
+
+def cdyn_summary(label: str, rr: list[dict]) -> None:
+    """The final model's C_dyn against the truth: within 0.01, within 2.5 sigma."""
+    err = np.array([r["C_dyn_fit"] - r["C_dyn"] for r in rr])
+    z = err / np.array([r["C_dyn_sigma"] for r in rr])
+    ok = np.isfinite(err)
+    print(f"C_dyn of the final model, {label}: within 0.01 {np.mean(np.abs(err[ok]) <= 0.01):.1%}"
+          f", within 2.5 sigma {np.mean(np.abs(z[ok]) <= 2.5):.1%}, both "
+          f"{np.mean((np.abs(err[ok]) <= 0.01) & (np.abs(z[ok]) <= 2.5)):.1%} "
+          f"(n = {ok.sum()}); |error| median {np.median(np.abs(err[ok])):.4f}, "
+          f"max {np.max(np.abs(err[ok])):.4f}")
 
 
 def pairs_main(a) -> None:
     effects = [e for e in a.effects.split(",") if e != "none"]
     pairs = list(itertools.combinations(effects, 2))
-    jobs = [(p, 50000 + 100 * i + k) for i, p in enumerate(pairs) for k in range(a.seeds)]
+    jobs = [(p, 50000 + 100 * i + k, a.off_table) for i, p in enumerate(pairs)
+            for k in range(a.seeds)]
     ns = a.single_seeds if a.single_seeds is not None else a.seeds
-    singles = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects + ["none"])
+    singles = [(e, s, 1000 * i + 10 * j + k, a.off_table)
+               for i, e in enumerate(effects + ["none"])
                for j, s in enumerate(SIZES) for k in range(ns)] if a.singles else []
     with ProcessPoolExecutor(a.workers) as ex:
         res, sres = [], []
@@ -101,6 +126,7 @@ def pairs_main(a) -> None:
             print(f"{p[0] + ' + ' + p[1]:<42}{k}/{n}  {', '.join(got)}")
     print(f"\npairs named right (both, either order): {np.mean(right):.1%} "
           f"({sum(right)}/{len(right)}); at least one of the two: {np.mean(either):.1%}")
+    cdyn_summary("pairs named right", [r for r, k in zip(res, right) if k])
     if sres:
         ok = [r["named"] == r["effect"] for r in sres if r["effect"] != "none"]
         none = [r for r in sres if r["effect"] == "none"]
@@ -110,6 +136,9 @@ def pairs_main(a) -> None:
             if r["named"] != r["effect"]:
                 print(f"  wrong single: {r['effect']} size {r['size']} seed {r['seed']} -> "
                       f"{r['named']}")
+        cdyn_summary("singles named right", [r for r in sres if r["named"] == r["effect"]
+                                             and r["effect"] != "none"])
+        cdyn_summary("clean drops", none)
     print(f"median diagnosis time {np.median([r['s'] for r in res + sres]):.1f} s")
 
 
@@ -122,12 +151,13 @@ def main() -> None:
     ap.add_argument("--no-singles", dest="singles", action="store_false")
     ap.add_argument("--single-seeds", type=int, default=None)
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--off-table", action="store_true")
     a = ap.parse_args()
     if a.pairs:
         pairs_main(a)
         return
     effects = a.effects.split(",")
-    jobs = [(e, s, 1000 * i + 10 * j + k) for i, e in enumerate(effects)
+    jobs = [(e, s, 1000 * i + 10 * j + k, a.off_table) for i, e in enumerate(effects)
             for j, s in enumerate(SIZES) for k in range(a.seeds)]
     with ProcessPoolExecutor(a.workers) as ex:
         res = list(ex.map(one, jobs))

@@ -43,21 +43,12 @@ def _render(tmp: Path, effect: str) -> Path:
     return tmp / "manifest.toml"
 
 
-# Known regression since the two-cause diagnosis (issue 15), open there: on these renders
-# light_offset comes back with a spurious second cause (extended.size holds
-# "light_offset.offset_in"), and air_current's baseline fits an absurd release coning (51 deg)
-# that leaves its extension at 1.8x the noise floor. The first cause is still named right.
-REGRESSED = {"light_offset", "air_current"}
-
-
-@pytest.mark.parametrize("effect", [pytest.param(e, marks=pytest.mark.xfail(
-    strict=True, reason="issue 15: second-cause and release-coning regression on renders"))
-    if e in REGRESSED else e for e in CASES])
+@pytest.mark.parametrize("effect", list(CASES))
 def test_rendered_effect_is_named(effect, tmp_path):
     manifest = _render(tmp_path, effect)
     fd = fuse_drop(manifest, workers=2, progress=False)
     d = diagnose(from_fused(fd, "model1"))
-    assert d.named_cause == effect, d.evidence
+    assert d.named_causes == (() if effect == "none" else (effect,)), d.evidence
     if effect == "none":
         assert d.baseline.rms_deg <= RMS_OVER_FLOOR * d.noise_floor_deg
         assert abs(d.baseline.theta["Cdyn"] + 0.10) < 0.05

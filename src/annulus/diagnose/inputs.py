@@ -8,6 +8,8 @@
   axis adds a body-fixed vector to the light's estimate only.
 - ``cameras``: each top camera's tilt offset against the others' median, from fusion's
   consensus (`fuse.consensus`): offset, sigma, significance, excluded.
+- ``aero``: the aerodynamic coefficients the data support, {name: (mean, sigma)} for C_D and
+  C_Lα (`aero.measured_aero`, from the c.g.'s swerve and the fall); empty: the table's.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ import pandas as pd
 
 from annulus.fuse.axes import GOOD
 from annulus.fuse.overhead import AXIS_HALF_S
-from annulus.match.forward import DropData
-from annulus.world.registry import Model
+from annulus.match.forward import DropData, drop_data
+from annulus.world.registry import WORLD, Model
 from annulus.world.registry import model as lookup_model
 
 OPTICS_MIN_ALPHA_DEG = 0.5  # below this the tilt's azimuth, hence the complex tilt, is noise
@@ -52,6 +54,7 @@ class DiagnosisInput:
     # each top camera's own complex tilt (deg) at its frame times, (t_s, tilt): the camera
     # channel's held-out check
     camera_tilts: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    aero: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def model(self) -> Model:
@@ -145,11 +148,13 @@ def light_share(tables: dict[str, pd.DataFrame], t: np.ndarray) -> np.ndarray | 
 
 
 def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.DataFrame]
-                | None = None, cameras: dict[str, dict] | None = None) -> DiagnosisInput:
+                | None = None, cameras: dict[str, dict] | None = None,
+                data: DropData | None = None) -> DiagnosisInput:
     """A diagnosis input from a fused table (fused.csv's columns), the top cameras' track
-    tables and fusion's per-camera consensus (bias.json's ``consensus`` entries)."""
+    tables and fusion's per-camera consensus (bias.json's ``consensus`` entries); `data`: the
+    table's DropData if already made (with the fall's C_D)."""
     m = lookup_model(model) if isinstance(model, str) else model
-    data = DropData.from_track(fused, m)
+    data = DropData.from_track(fused, m) if data is None else data
     t = fused["t_s"].to_numpy(float)
     roll = _unwrapped_roll(t, fused["roll_deg"].to_numpy(float), data.t_s)
     p = fused["p_rps"].to_numpy(float)
@@ -161,9 +166,12 @@ def from_tables(fused: pd.DataFrame, model: str | Model, tracks: dict[str, pd.Da
                           dict(cameras or {}), share, camera_tilts(tracks or {}))
 
 
-def from_fused(fd, model: str | Model) -> DiagnosisInput:
-    """From fusion's `FusedDrop`."""
+def from_fused(fd, model: str | Model, density: float = WORLD.density_slug_ft3
+               ) -> DiagnosisInput:
+    """From fusion's `FusedDrop`: its track with the c.g.'s path and the fall's C_D, as the
+    match fit has them (`match.forward.drop_data`)."""
+    m = lookup_model(model) if isinstance(model, str) else model
     tops = {p: ct.table for p, ct in fd.cameras.items() if ct.spec.kind == "top"}
     cams = {p: b["consensus"] for p, b in fd.bias.items()
             if isinstance(b, dict) and isinstance(b.get("consensus"), dict)}
-    return from_tables(fd.table, model, tops, cams)
+    return from_tables(fd.table, m, tops, cams, drop_data(fd, m, density))

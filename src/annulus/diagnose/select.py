@@ -1,9 +1,10 @@
 """Selection: fit every candidate extension, weigh them, name up to two causes on the evidence.
 
 The baseline is the paper's model with the release state WORLD.md gives every drop: the
-release tilt and the release coning (a transverse rate of up to 0.04 rad/s, K1 below 0.1 deg
-at 2 s). ``nutation`` is that coning at the effect's size: named only when the fitted fast
-mode is at least `K1_MIN_DEG` at 2 s, its gain that of the coning over a release without it.
+release tilt and the release coning, bounded by a transverse rate of 0.04 rad/s (K1 below
+0.1 deg at 2 s), on the aerodynamics the data support (`aero`: C_D and C_Lα from the match
+fit's swerve and fall). ``nutation`` is the coning let free: named only when the fitted fast
+mode is at least `K1_MIN_DEG` at 2 s, its gain that of the free coning over the bounded one.
 
 A candidate's gain is its ΔBIC over the model it extends, summed over the channels it changes
 (`channels`): the fused ξ (every effect in the motion, and light_offset's share of the
@@ -22,6 +23,9 @@ first cause, and a second is named by the same two tests against the one-cause m
 Effects that share a signature are told apart by their side channels (the light by light
 minus ellipse, whose fitted line then fixes the light's share of ξ; a camera by the camera
 channel); where the data cannot, the step says "not separable" with both candidates.
+A second cause must also be of a size WORLD.md gives the effect (within `SIZE_SLACK` of its
+range): on rendered footage the one-cause model leaves the film's small systematic errors,
+which a second extension at a tenth of its size absorbs with a large ΔBIC.
 At most `MAX_CAUSES` are named; otherwise the cause is ``none``.
 """
 
@@ -33,11 +37,21 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from annulus.diagnose import channels, residuals
+from annulus.diagnose.aero import with_aero
 from annulus.diagnose.channels import ChannelFit, delta_bic
 from annulus.diagnose.extensions import EXTENSIONS, combine, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
 from annulus.diagnose.starts import F_RANGE_HZ, forcing_start, nutation_start
-from annulus.diagnose.xifit import BASE, RELEASE, XiFit, fit_xi, k1_at, predict_late, sim_of
+from annulus.diagnose.xifit import (
+    BASE,
+    RELEASE,
+    XiFit,
+    clalpha_prior,
+    fit_xi,
+    k1_at,
+    predict_late,
+    sim_of,
+)
 from annulus.match.start import start_values
 from annulus.physics.sixdof import simulate
 
@@ -47,6 +61,7 @@ EARLY = 0.6
 K1_MIN_DEG = 1.0      # WORLD.md's nutation: K1 of 2-6 deg at 2 s; the release's: under 0.1
 MAX_CAUSES = 2
 FLOOR_SECOND = 1.1    # one-cause RMS over the noise floor below which no second motion cause
+SIZE_SLACK = 2.0      # a second cause's size within [lo / SLACK, hi * SLACK] of WORLD.md's
 COSTLY = ("periodic_forcing", "nonlinear_static", "nonlinear_damping", "mass_asymmetry")
 LINE = ("line_x_deg", "line_y_deg")
 # pairs of effects with one signature in ξ (docs/diagnosis.md)
@@ -123,6 +138,7 @@ class Diagnosis:
     release: dict = field(default_factory=dict)
     limit_cycle: dict | None = None
     notes: tuple[str, ...] = ()
+    aero: dict = field(default_factory=dict)   # C_D, C_Lα (mean, sigma) the fits stood on
 
     def to_json(self) -> dict:
         b = self.baseline
@@ -132,7 +148,9 @@ class Diagnosis:
                "baseline": {"rms_deg": _num(b.rms_deg), "C_dyn": _num(cd),
                             "C_dyn_sigma": _num(sd), "C_malpha": _num(b.theta["Cmalpha"]),
                             "converged": b.converged,
-                            "release": _clean(self.release)},
+                            "release": _clean(self.release),
+                            "aero": {k: {"mean": _num(m), "sigma": _num(sg)}
+                                     for k, (m, sg) in self.aero.items()}},
                "noise_floor_deg": _num(self.noise_floor_deg)}
         e = self.extended
         if e is not None:
@@ -232,18 +250,19 @@ def _fit_on(inp: DiagnosisInput, name: str, ref: XiFit, roll, first: str | None 
         th = forcing_start(inp, th, ref.resid_deg, ext)
         if th is None:
             return None
-    f = fit_xi(inp, th, ext, hold=hold)
+    rb = ref.release_bound
+    f = fit_xi(inp, th, ext, hold=hold, release_bound=rb)
     if f.chi2 > ref.chi2 and ext.names:
         # the model extended is a point of every extension (its parameters neutral): a
         # special start that ends worse has found a local minimum
-        f = min(f, fit_xi(inp, plain, ext, hold=hold), key=lambda x: x.chi2)
+        f = min(f, fit_xi(inp, plain, ext, hold=hold, release_bound=rb), key=lambda x: x.chi2)
     if not _plausible(inp, f):
         # the model it extends (fitted without this effect) sent C_malpha astray: start the
         # coefficients afresh from the precession rate
-        sv = start_values(inp.data, inp.model.CLalpha, nutation=False)
+        sv = start_values(inp.data, clalpha_prior(inp)[0], nutation=False)
         th2 = dict(th, **{k: sv[k] for k in ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg",
                                               "alpha0_y_deg")}, cone_x_deg=0.0, cone_y_deg=0.0)
-        f = min(f, fit_xi(inp, th2, ext, hold=hold), key=lambda x: x.chi2)
+        f = min(f, fit_xi(inp, th2, ext, hold=hold, release_bound=rb), key=lambda x: x.chi2)
     return f
 
 
@@ -293,8 +312,21 @@ def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], 
     return out
 
 
+def _nutation_fit(inp: DiagnosisInput, ref: XiFit, pool=None) -> XiFit:
+    """The model `ref` with its release coning let free (nutation's), from the two modes'
+    superposition and from `ref` itself."""
+    hold = tuple(k for k in _hold_of(ref) if k not in RELEASE)
+    tries = [_submit(pool, fit_xi, inp, nutation_start(inp, ref.theta), ref.ext, hold=hold,
+                     release_bound=False),
+             _submit(pool, fit_xi, inp, ref.theta, ref.ext, hold=hold, release_bound=False)]
+    fits = [f() for f in tries]
+    fits = [f for f in fits if _plausible(inp, f)] or fits
+    return min(fits, key=lambda f: f.chi2)
+
+
 def _nutation(inp: DiagnosisInput, with_cone: XiFit, without: XiFit) -> Candidate | None:
-    """The release coning as the cause `nutation`, when its fast mode is at WORLD.md's size."""
+    """The free coning as the cause `nutation` over the model `without` (its coning a
+    release's), when its fast mode is at WORLD.md's size."""
     k1 = k1_at(inp, with_cone.theta, with_cone.ext)
     if k1 < K1_MIN_DEG:
         return None
@@ -332,8 +364,28 @@ def _separable(chosen: Candidate, cands: list[Candidate]) -> tuple[str, ...]:
     return ()
 
 
-def _pick(inp, cands: list[Candidate], ref_of, pool) -> tuple[Candidate | None, dict]:
-    """The best candidate if it passes both tests (ΔBIC, held out), and its check."""
+def _in_range(c: Candidate) -> bool:
+    """The candidate's size within `SIZE_SLACK` of the effect's range in WORLD.md."""
+    from annulus.physics.effects import EFFECTS
+
+    e = EFFECTS[c.effect]
+    k = e.size_param
+    if k is None:
+        return True
+    v = c.size.get(k)
+    if k == "cone_deg":   # nutation's size is its K1 (K1_MIN_DEG already bounds it)
+        return True
+    par = e.params[k]
+    return v is not None and math.isfinite(v) and \
+        par.lo / SIZE_SLACK <= abs(v) <= par.hi * SIZE_SLACK
+
+
+def _pick(inp, cands: list[Candidate], ref_of, pool, sized: bool = False
+          ) -> tuple[Candidate | None, dict]:
+    """The best candidate if it passes both tests (ΔBIC, held out), and its check; with
+    `sized` only candidates of a size in WORLD.md's range are weighed."""
+    if sized:
+        cands = [c for c in cands if _in_range(c)]
     if not cands or cands[0].delta_bic < BIC_MIN:
         return None, {}
     c = cands[0]
@@ -345,9 +397,11 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
              pool=None) -> Diagnosis:
     """Diagnose one drop (see the module docstring). With `pool` (a concurrent.futures
     executor) the candidates' fits run on it; the result is the same."""
+    inp, aero_note = with_aero(inp)
     d = inp.data
-    notes: list[str] = []
+    notes: list[str] = [aero_note]
     b0, base = _baseline(inp, pool)
+    nut_fit = _submit(pool, _nutation_fit, inp, base)
     # the motion's candidates first, the costliest first (as measured on drop 16), so the
     # pool works while the side channels are fitted here and no long fit comes last
     xi = sorted((n for n, e in EXTENSIONS.items() if e.channel == "xi" and n != "none"),
@@ -364,28 +418,24 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                      "0.1 and 1.6 Hz to start it from (a short drop, or one camera)")
     singles = [n for n in EXTENSIONS if n not in ("none", "nutation")]
     cands = _candidates(inp, base, fits, side, singles)
-    nut = _nutation(inp, base, b0)
+    nut = _nutation(inp, nut_fit(), base)
     if nut is not None:
         cands.append(nut)
     cands.sort(key=lambda c: -c.delta_bic)
-    refs = {"nutation": b0}
-    c1, held = _pick(inp, cands, lambda c: refs.get(c.effect, base), pool)
+    c1, held = _pick(inp, cands, lambda c: base, pool)
     steps: list[Step] = []
     second: list[Candidate] = []
     if c1 is not None:
-        before = b0 if c1.effect == "nutation" else base
-        steps.append(Step(c1, before, held, _separable(c1, cands)))
-        rest, m1, inp2, line = _second_round(inp, c1, base, b0, cands, side, pool)
+        steps.append(Step(c1, base, held, _separable(c1, cands)))
+        rest, m1, inp2, line = _second_round(inp, c1, base, cands, side, pool)
         refs2 = {c.effect: m1 for c in rest}
-        if any(c.effect == "nutation" for c in rest):
-            refs2["nutation"] = _no_cone(inp2, m1)
         floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
         # a one-cause model already at the noise floor leaves nothing in the motion for a
         # second cause to explain: only a side channel's evidence can name one then
         at_floor = m1.rms_deg <= FLOOR_SECOND * floor
         # (the release coning's nutation is weighed within the one-cause model itself)
         pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel == "xi")]
-        c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool)
+        c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool, sized=True)
         if line is not None:   # back to models of the drop with the light's line
             rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
             c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
@@ -397,12 +447,16 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
             notes.append(f"second candidate {rest[0].effect} (delta BIC "
                          f"{rest[0].delta_bic:.1f}) not named: the one-cause model is at the "
                          f"noise floor ({m1.rms_deg / floor:.2f} of it)")
+        elif rest and rest[0].delta_bic >= BIC_MIN and not _in_range(rest[0]):
+            notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                         f"{rest[0].delta_bic:.1f} over {c1.effect}) not named: its size "
+                         f"({_size_text(rest[0])}) is outside WORLD.md's range for it")
         elif rest and rest[0].delta_bic >= BIC_MIN:
             notes.append(f"second candidate {rest[0].effect} (delta BIC "
                          f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
                          f"check (ratio {held2.get('ratio', math.nan):.2f})")
     named = tuple(s.cause.effect for s in steps)
-    shown = b0 if "nutation" in named else base
+    shown = base
     ext_c = _extended(inp, steps, side) if steps else None
     for s in steps:
         if s.not_separable and not set(s.not_separable) <= set(named):
@@ -436,13 +490,13 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                f"fitted 6-DOF run on at terminal speed settles at "
                f"{lc['amplitude_deg_6dof']:.1f} deg).")
     return Diagnosis(first, shown, ext_c, tuple(cands), floor, held, res, ev, inp,
-                     named, tuple(steps), tuple(second), rel, lc, tuple(notes))
+                     named, tuple(steps), tuple(second), rel, lc, tuple(notes), dict(inp.aero))
 
 
 def _baseline(inp: DiagnosisInput, pool=None) -> tuple[XiFit, XiFit]:
-    """The release without coning (the paper's) and the baseline, the release coning fitted
-    with the tilt from none and from the two modes' superposition."""
-    th0 = start_values(inp.data, inp.model.CLalpha, nutation=False)
+    """The release without coning (the paper's) and the baseline, the release coning (within
+    a release's bound) fitted with the tilt from none and from the two modes' superposition."""
+    th0 = start_values(inp.data, clalpha_prior(inp)[0], nutation=False)
     th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
     b0 = fit_xi(inp, th0, NONE, hold=RELEASE)
     tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
@@ -471,21 +525,18 @@ def _with_light(f: XiFit | None, line: dict[str, float]) -> XiFit | None:
     return replace(f, ext=ext, theta=dict(f.theta, **line))
 
 
-def _no_cone(inp: DiagnosisInput, m: XiFit) -> XiFit:
-    return fit_xi(inp, dict(m.theta, cone_x_deg=0.0, cone_y_deg=0.0), m.ext,
-                  hold=tuple(set(_hold_of(m)) | set(RELEASE)))
-
-
-def _second_round(inp, c1: Candidate, base: XiFit, b0: XiFit, cands: list[Candidate],
-                  side: dict, pool):
+def _second_round(inp, c1: Candidate, base: XiFit, cands: list[Candidate], side: dict, pool):
     """Every remaining extension on top of the first cause: the candidates, best first, the
     one-cause model they extend, the drop they are weighed on and the light's line taken
     out of it (None: the drop as it is)."""
-    if c1.effect in ("nutation", "camera_pose_error"):
-        # the one-cause model is the baseline's (its coning, or the fused track as it is):
-        # the first round already weighed the others against it
+    if c1.effect == "camera_pose_error":
+        # the one-cause model is the baseline's (the fused track as it is): the first round
+        # already weighed the others against it
         rest = [c for c in cands if c.effect != c1.effect]
         return rest, base, inp, None
+    if c1.effect == "nutation":
+        # the others on top of the free coning
+        return _on_top(inp, None, c1.fit, side, pool, ("nutation",)), c1.fit, inp, None
     if c1.effect == "light_offset" and side.get("optics") is not None:
         # the light's line in ξ as the side channel measures it taken out of the data, so a
         # trim's or a mass tilt's line is left to them: the rest is weighed on that drop
@@ -512,8 +563,8 @@ def _on_top(inp, first: str | None, m1: XiFit, side: dict, pool, skip: tuple[str
         todo[n] = _submit(pool, _fit_on, inp, n, m1, side["p"], first, line)
     fits = {n: f() for n, f in todo.items()}
     rest = _candidates(inp, m1, fits, side, [n for n in EXTENSIONS if n not in skip])
-    if k1_at(inp, m1.theta, m1.ext) >= K1_MIN_DEG:
-        nut = _nutation(inp, m1, _no_cone(inp, m1))
+    if m1.release_bound:
+        nut = _nutation(inp, _nutation_fit(inp, m1, pool), m1)
         if nut is not None:
             rest.append(nut)
     rest.sort(key=lambda c: -c.delta_bic)
@@ -572,8 +623,10 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
     rel = () if c.effect == "nutation" else RELEASE
     h_ref = tuple(set(_hold_of(ref)) | set(rel))
     h_c = tuple(set(_hold_of(c.fit)) | set(rel))
-    fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=h_ref),
-             _submit(pool, fit_xi, inp, c.fit.theta, c.fit.ext, fs, hold=h_c))
+    fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=h_ref,
+                     release_bound=ref.release_bound),
+             _submit(pool, fit_xi, inp, c.fit.theta, c.fit.ext, fs, hold=h_c,
+                     release_bound=c.fit.release_bound))
             for _, fs, _ in ways]
     for (way, _, ts), (b_e, e_e) in zip(ways, fits):
         b_e, e_e = b_e(), e_e()

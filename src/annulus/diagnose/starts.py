@@ -27,7 +27,7 @@ UNIT_CM = 0.002
 
 
 def nutation_start(inp: DiagnosisInput, theta: dict[str, float]) -> dict[str, float]:
-    coeffs = {k: theta[k] for k in ("Cdyn", "Cmalpha", "CLalpha")}
+    coeffs = {k: theta[k] for k in ("Cdyn", "Cmalpha", "CLalpha", "CD") if k in theta}
     ics, _ = solve_ics(inp.data, coeffs, nutation=True)
     return dict(theta, **ics)
 

@@ -9,7 +9,9 @@ axis against the c.g.'s path over the ground) plus AR(1) noise; the ellipse's no
 of one camera's estimates. Each camera's tilt is the inverse-variance mean of the two; the
 cameras are checked against each other with fusion's own consensus (`fuse.consensus`) and the
 kept ones averaged into the fused ξ. The 6-in cameras see the model from ``t0_s``, the 10-in
-ones from ``t_four_s``.
+ones from ``t_four_s``. With ``path_noise_ft`` the fused c.g.'s lateral path and the fall's
+C_D come along as fusion gives them (`match.synthetic`'s noise models), the material of the
+match fit's C_D and C_Lα (`aero`).
 """
 
 from __future__ import annotations
@@ -20,9 +22,10 @@ from dataclasses import replace
 import numpy as np
 
 from annulus.diagnose.inputs import DiagnosisInput, Optics
+from annulus.diagnose.xifit import RELEASE_RATE_MAX, release_cone_deg
 from annulus.fuse.consensus import check_cameras
 from annulus.match.forward import DropData
-from annulus.match.synthetic import ar1_noise
+from annulus.match.synthetic import ar1_noise, fall_cd
 from annulus.physics.observables import observables
 from annulus.physics.sixdof import SimParams, simulate
 
@@ -35,7 +38,8 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
                     pose_error_deg: float = 0.0, pose_az_deg: float = 0.0,
                     pose_camera: int = 0, t0_s: float = 1.5, t_four_s: float = 2.0,
                     fps: float = 100.0, p_noise_rps: float = 0.005,
-                    roll_noise_deg: float = 0.5) -> DiagnosisInput:
+                    roll_noise_deg: float = 0.5, path_noise_ft: float | None = None,
+                    path_corr_s: float = 0.3) -> DiagnosisInput:
     """A diagnosis input of the drop `sp`. ``noise_deg`` is the fused per-component noise
     with all four cameras (each camera's light reading has twice that)."""
     rng = np.random.default_rng(seed)
@@ -73,8 +77,15 @@ def synthetic_input(sp: SimParams, *, seed: int = 0, noise_deg: float = 0.07,
     sig = s_c / np.sqrt(cnt[ok])
     roll_m = roll + math.radians(roll_noise_deg) * rng.standard_normal(n)
     p = ob["p_rps"].to_numpy() + p_noise_rps * rng.standard_normal(n)
+    path = {}
+    if path_noise_ft is not None:
+        r = traj.states_at(t)[0]
+        ep = ar1_noise(rng, n, path_corr_s * fps, size=2) * path_noise_ft
+        path = {"cg_t_s": t, "cg_xy_ft": r[:, :2] + ep.T,
+                "cg_sigma_ft": np.full(n, path_noise_ft), "cd_fall": fall_cd(sp, rng),
+                "path_corr_s": path_corr_s}
     data = DropData(sp.model, float(np.median(p)), t[ok], fused, sig, None,
-                    1.2533 * float(np.std(p)) / math.sqrt(n))
+                    1.2533 * float(np.std(p)) / math.sqrt(n), **path)
     parts = [(t[seen[c]], (light[c] - ell[c])[seen[c]], roll_m[seen[c]],
               np.full(int(seen[c].sum()), k)) for k, c in enumerate(TOPS)]
     ot, od, orr, oc = (np.concatenate(z) for z in zip(*parts))
@@ -87,28 +98,28 @@ BASE_MODELS = ("model1", "model3", "cone70")
 BASE_ROLL_RPS = (1.3, 2.61)
 
 
-RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: every release leaves a transverse rate below this
 
 
-def release_cone_deg(model, p_rps: float, rate_rad_s: float) -> float:
-    """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
-    with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
-    return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
-                                  / (model.Ix_slug_ft2 * 2 * math.pi * p_rps)))
+PATH_NOISE_FT = 0.0005   # the fused c.g. path's sigma per axis (measured 0.0003 ft and more)
+# WORLD.md: a body may depart from the table by up to these fractions
+OFF_TABLE = {"CD": 0.06, "CLalpha": 0.30, "Cmalpha": 0.10}
 
 
 def hidden_effect_drop(effect: str, size_frac: float, seed: int,
-                       noise_deg: float = 0.07) -> tuple[DiagnosisInput, dict]:
+                       noise_deg: float = 0.07, off_table: bool = False
+                       ) -> tuple[DiagnosisInput, dict]:
     """A measurement-level drop carrying `effect` at the fraction `size_frac` (0: the low
     end, 1: the high end) of its WORLD.md size range, every other parameter drawn from
     `seed`: model, roll rate, C_dyn, release tilt, the release's transverse rate (up to
-    `RELEASE_RATE_MAX`), the effect's azimuths and frequency.
+    `RELEASE_RATE_MAX`), the effect's azimuths and frequency; with `off_table` the body's
+    C_D, C_Lα and C_mα too, each within WORLD.md's departure from the table (`OFF_TABLE`).
     For tests and benchmarks: returns the input (all the diagnosis may see) and the truth."""
-    return hidden_effects_drop((effect,), (size_frac,), seed, noise_deg)
+    return hidden_effects_drop((effect,), (size_frac,), seed, noise_deg, off_table)
 
 
 def hidden_effects_drop(effects: tuple[str, ...], size_fracs: tuple[float, ...], seed: int,
-                        noise_deg: float = 0.07) -> tuple[DiagnosisInput, dict]:
+                        noise_deg: float = 0.07, off_table: bool = False
+                        ) -> tuple[DiagnosisInput, dict]:
     """As `hidden_effect_drop`, with one or two effects at once (WORLD.md: a drop hides
     none, one or two). The truth's ``sim`` is the simulator's parameters of the drop."""
     from annulus.physics.effects import EFFECTS, apply_effect
@@ -144,13 +155,18 @@ def hidden_effects_drop(effects: tuple[str, ...], size_fracs: tuple[float, ...],
     rate = float(rng.uniform(0.0, RELEASE_RATE_MAX))
     sp = replace(sp, cone_deg=release_cone_deg(m, p, rate),
                  cone_az_deg=float(rng.uniform(0, 360)))
+    if off_table:   # drawn last: the drop is otherwise the one on the table of this seed
+        sp = replace(sp, **{k: getattr(m, k) * (1 + float(rng.uniform(-f, f)))
+                            for k, f in OFF_TABLE.items()})
     # nonlinear_damping sets c2 from the drop's own coefficients: apply it last
     for effect, params in sorted(sims, key=lambda x: x[0] == "nonlinear_damping"):
         sp = apply_effect(sp, effect, params)
-    inp = synthetic_input(sp, seed=noise_seed, noise_deg=noise_deg, **render)
+    inp = synthetic_input(sp, seed=noise_seed, noise_deg=noise_deg,
+                          path_noise_ft=PATH_NOISE_FT, **render)
     named = [e for e in effects if e != "none"]
     truth = {"effect": named[0] if named else "none", "effects": named or ["none"],
              "params": allp[named[0]] if named else {}, "all_params": allp, "model": m.id,
              "p_rps": p, "Cdyn": sp.Cdyn, "noise_deg": noise_deg,
-             "release_rate_rad_s": rate, "sim": sp}
+             "release_rate_rad_s": rate, "sim": sp,
+             "aero": {k: sp.coeff(k) for k in OFF_TABLE}}
     return inp, truth

@@ -3,8 +3,14 @@
 The same machinery as `match.fit` (σ-weighted components of ξ, C_Lα under its Gaussian
 prior, Levenberg-Marquardt on forward-difference Jacobians, covariance scaled by s²τ), over
 the baseline's parameters (C_dyn, C_mα, C_Lα, the release tilt and the release coning: every
-release leaves a small transverse rate, WORLD.md) plus an extension's (`extensions`). A body-fixed line's parameters
-enter linearly, so their Jacobian columns are exact and cost no simulation.
+release leaves a small transverse rate, WORLD.md) plus an extension's (`extensions`). A
+body-fixed line's parameters enter linearly, so their Jacobian columns are exact and cost no
+simulation.
+
+C_D and C_Lα's prior are the ones the data support (`DiagnosisInput.aero`, from the match
+fit's swerve and fall; the table's where the drop has neither). The release coning is
+bounded by what a release leaves (`RELEASE_RATE_MAX`, a soft wall outside the data's
+chi-square), except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
 
 The simulation steps 5 ms (`DT_S`): with the trajectory's cubic-Hermite interpolation the
 complex yaw then differs from a 1-ms run by under 1e-4 deg at any sample time (roll rates to
@@ -30,7 +36,22 @@ from annulus.physics.sixdof import SimParams
 DT_S = 5.0e-3
 RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
-CLALPHA_SIGMA = 0.1   # as match.fit.CLALPHA_PRIOR_SIGMA
+CLALPHA_SIGMA = 0.1   # the table's C_Lα prior without a measurement (as match.fit's, rounded)
+RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: the transverse rate every release leaves, at most
+WALL = 0.05   # the bound's wall: a residual of 1 per 5% of the bound beyond it, times the
+              # start's RMS residual (so a misfit of any size cannot push through it)
+
+
+def release_cone_deg(model, p_rps: float, rate_rad_s: float) -> float:
+    """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
+    with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
+    return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
+                                  / (model.Ix_slug_ft2 * 2 * math.pi * abs(p_rps))))
+
+
+def clalpha_prior(inp: DiagnosisInput) -> tuple[float, float]:
+    """C_Lα's Gaussian prior (mean, sigma): the measured one, else the table's."""
+    return inp.aero.get("CLalpha", (inp.model.CLalpha, CLALPHA_SIGMA))
 
 
 @dataclass(frozen=True)
@@ -48,6 +69,7 @@ class XiFit:
     resid_deg: np.ndarray  # complex residual ξ_obs - ξ_model per sample
     cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
     cov: np.ndarray | None = None   # covariance of `free`, in that order
+    release_bound: bool = True      # the coning held within a release's (False: nutation's)
 
     @property
     def cdyn(self) -> tuple[float, float]:
@@ -80,10 +102,12 @@ def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
 
 
 class _Problem:
-    def __init__(self, inp, theta, free, ext, sel, prior):
+    def __init__(self, inp, theta, free, ext, sel, prior, cone_max=None):
         self.inp, self.theta, self.free, self.ext, self.sel = inp, dict(theta), list(free), \
             ext, sel
         self.prior = prior
+        self.cone_max = cone_max if "cone_x_deg" in self.free else None
+        self.wall = None
         self.sub = replace(inp.data, t_s=inp.data.t_s[sel], xi_deg=inp.data.xi_deg[sel],
                            sigma_deg=inp.data.sigma_deg[sel])
         self._key, self._r = None, None
@@ -102,11 +126,19 @@ class _Problem:
     def _residuals(self, th):
         return residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
 
+    def _cone(self, x):
+        return x[self.free.index("cone_x_deg")], x[self.free.index("cone_y_deg")]
+
     def fun(self, x):
         r = self.data_r(x)
         if "CLalpha" in self.free:
             mu, s = self.prior
             r = np.append(r, (x[self.free.index("CLalpha")] - mu) / s)
+        if self.cone_max is not None:
+            if self.wall is None:
+                self.wall = WALL * self.cone_max / math.sqrt(max(float(np.mean(r * r)), 1.0))
+            c = math.hypot(*self._cone(x))
+            r = np.append(r, max(c - self.cone_max, 0.0) / self.wall)
         return r
 
     def jac(self, x):
@@ -127,19 +159,41 @@ class _Problem:
             row = np.zeros((1, len(self.free)))
             row[0, self.free.index("CLalpha")] = 1.0 / self.prior[1]
             J = np.vstack([J, row])
+        if self.cone_max is not None:
+            row = np.zeros((1, len(self.free)))
+            cx, cy = self._cone(x)
+            c = math.hypot(cx, cy)
+            if c > self.cone_max:
+                if self.wall is None:
+                    self.fun(x)
+                w = 1.0 / (self.wall * c)
+                row[0, self.free.index("cone_x_deg")] = cx * w
+                row[0, self.free.index("cone_y_deg")] = cy * w
+            J = np.vstack([J, row])
         return J
 
 
 def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
-           sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = ()
-           ) -> XiFit:
-    """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`."""
+           sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = (),
+           release_bound: bool = True) -> XiFit:
+    """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`, the release
+    coning within a release's bound (`release_bound`) or free (nutation's)."""
     sel = np.arange(inp.data.n) if sel is None else sel
     theta = dict(NEUTRAL)
     theta.update(theta0)
+    if "CD" in inp.aero:   # held at the measured one
+        theta["CD"] = inp.aero["CD"][0]
     free = [k for k in BASE + ext.names if k not in hold]
-    prior = (inp.model.CLalpha, CLALPHA_SIGMA)
-    prob = _Problem(inp, theta, free, ext, sel, prior)
+    prior = clalpha_prior(inp)
+    cmax = release_cone_deg(inp.model, inp.data.p_rps, RELEASE_RATE_MAX) \
+        if release_bound else None
+    if cmax is not None:
+        # a start beyond the bound (another model's coning) is brought onto it
+        c = math.hypot(theta["cone_x_deg"], theta["cone_y_deg"])
+        if c > cmax:
+            theta["cone_x_deg"] *= cmax / c
+            theta["cone_y_deg"] *= cmax / c
+    prob = _Problem(inp, theta, free, ext, sel, prior, cmax)
     scale = np.array([SCALE.get(k) or ext.scales[k] for k in free])
     sol = least_squares(prob.fun, np.array([theta[k] for k in free]), jac=prob.jac,
                         method="lm", x_scale=scale, ftol=1e-7, xtol=1e-7, gtol=1e-10,
@@ -172,7 +226,7 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     resid = (r[:half] + 1j * r[half:]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
     return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid, cond, cov)
+                 bool(sol.success), resid, cond, cov, release_bound)
 
 
 def k1_at(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_s: float = 2.0
