@@ -9,8 +9,8 @@ simulation.
 
 C_D and C_Lα's prior are the ones the data support (`DiagnosisInput.aero`, from the match
 fit's swerve and fall; the table's where the drop has neither). The release coning is
-bounded by what a release leaves (`RELEASE_RATE_MAX`, a soft wall outside the data's
-chi-square), except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
+bounded by what a release leaves (`RELEASE_RATE_MAX`, through a tanh map of its magnitude),
+except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
 
 The simulation steps 5 ms (`DT_S`): with the trajectory's cubic-Hermite interpolation the
 complex yaw then differs from a 1-ms run by under 1e-4 deg at any sample time (roll rates to
@@ -38,8 +38,8 @@ RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every r
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
 CLALPHA_SIGMA = 0.1   # the table's C_Lα prior without a measurement (as match.fit's, rounded)
 RELEASE_RATE_MAX = 0.04   # rad/s, WORLD.md: the transverse rate every release leaves, at most
-WALL = 0.05   # the bound's wall: a residual of 1 per 5% of the bound beyond it, times the
-              # start's RMS residual (so a misfit of any size cannot push through it)
+U_STEP = 0.01             # the Jacobian's step in the bounded coning's internal u
+START_MAX = 0.5           # the bounded coning's start, at most this fraction of the bound
 
 
 def release_cone_deg(model, p_rps: float, rate_rad_s: float) -> float:
@@ -102,19 +102,42 @@ def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
 
 
 class _Problem:
+    """The fit's residuals and Jacobian over the vector x of the free parameters. With
+    `cone_max` the release coning enters x as u, cone = cone_max tanh(|u|) u/|u|: smooth,
+    and never beyond the bound."""
+
     def __init__(self, inp, theta, free, ext, sel, prior, cone_max=None):
         self.inp, self.theta, self.free, self.ext, self.sel = inp, dict(theta), list(free), \
             ext, sel
         self.prior = prior
         self.cone_max = cone_max if "cone_x_deg" in self.free else None
-        self.wall = None
         self.sub = replace(inp.data, t_s=inp.data.t_s[sel], xi_deg=inp.data.xi_deg[sel],
                            sigma_deg=inp.data.sigma_deg[sel])
         self._key, self._r = None, None
 
+    def _cone_ix(self):
+        return self.free.index("cone_x_deg"), self.free.index("cone_y_deg")
+
+    def pack(self, theta) -> np.ndarray:
+        x = np.array([theta[k] for k in self.free], float)
+        if self.cone_max is not None:
+            i, j = self._cone_ix()
+            c = math.hypot(x[i], x[j])
+            if c > 0:
+                # a start at most halfway to the bound, where tanh is not yet flat: a start
+                # on it (another model's coning pinned there) would hardly move
+                u = math.atanh(min(c / self.cone_max, START_MAX))
+                x[i], x[j] = x[i] * u / c, x[j] * u / c
+        return x
+
     def unpack(self, x):
         th = dict(self.theta)
         th.update(zip(self.free, map(float, x)))
+        if self.cone_max is not None:
+            i, j = self._cone_ix()
+            u = math.hypot(x[i], x[j])
+            f = self.cone_max * math.tanh(u) / u if u > 0 else 0.0
+            th["cone_x_deg"], th["cone_y_deg"] = float(x[i] * f), float(x[j] * f)
         return th
 
     def data_r(self, x):
@@ -126,19 +149,11 @@ class _Problem:
     def _residuals(self, th):
         return residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
 
-    def _cone(self, x):
-        return x[self.free.index("cone_x_deg")], x[self.free.index("cone_y_deg")]
-
     def fun(self, x):
         r = self.data_r(x)
         if "CLalpha" in self.free:
             mu, s = self.prior
             r = np.append(r, (x[self.free.index("CLalpha")] - mu) / s)
-        if self.cone_max is not None:
-            if self.wall is None:
-                self.wall = WALL * self.cone_max / math.sqrt(max(float(np.mean(r * r)), 1.0))
-            c = math.hypot(*self._cone(x))
-            r = np.append(r, max(c - self.cone_max, 0.0) / self.wall)
         return r
 
     def jac(self, x):
@@ -151,6 +166,12 @@ class _Problem:
                 g = _line_basis(self.inp, self.sel) * (1 if k == "line_x_deg" else 1j)
                 J[:, j] = -np.concatenate([g.real / sig, g.imag / sig])
                 continue
+            if self.cone_max is not None and k in RELEASE:
+                h = U_STEP
+                x1 = np.array(x, float)
+                x1[j] += h
+                J[:, j] = (self._residuals(self.unpack(x1)) - r0) / h
+                continue
             h = STEPS.get(k) or self.ext.steps[k]
             th = dict(th0)
             th[k] += h
@@ -158,17 +179,6 @@ class _Problem:
         if "CLalpha" in self.free:
             row = np.zeros((1, len(self.free)))
             row[0, self.free.index("CLalpha")] = 1.0 / self.prior[1]
-            J = np.vstack([J, row])
-        if self.cone_max is not None:
-            row = np.zeros((1, len(self.free)))
-            cx, cy = self._cone(x)
-            c = math.hypot(cx, cy)
-            if c > self.cone_max:
-                if self.wall is None:
-                    self.fun(x)
-                w = 1.0 / (self.wall * c)
-                row[0, self.free.index("cone_x_deg")] = cx * w
-                row[0, self.free.index("cone_y_deg")] = cy * w
             J = np.vstack([J, row])
         return J
 
@@ -187,15 +197,10 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     prior = clalpha_prior(inp)
     cmax = release_cone_deg(inp.model, inp.data.p_rps, RELEASE_RATE_MAX) \
         if release_bound else None
-    if cmax is not None:
-        # a start beyond the bound (another model's coning) is brought onto it
-        c = math.hypot(theta["cone_x_deg"], theta["cone_y_deg"])
-        if c > cmax:
-            theta["cone_x_deg"] *= cmax / c
-            theta["cone_y_deg"] *= cmax / c
     prob = _Problem(inp, theta, free, ext, sel, prior, cmax)
-    scale = np.array([SCALE.get(k) or ext.scales[k] for k in free])
-    sol = least_squares(prob.fun, np.array([theta[k] for k in free]), jac=prob.jac,
+    scale = np.array([1.0 if prob.cone_max is not None and k in RELEASE
+                      else SCALE.get(k) or ext.scales[k] for k in free])
+    sol = least_squares(prob.fun, prob.pack(theta), jac=prob.jac,
                         method="lm", x_scale=scale, ftol=1e-7, xtol=1e-7, gtol=1e-10,
                         max_nfev=max_nfev)
     th = prob.unpack(sol.x)
@@ -211,6 +216,8 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
     cov = safe_inverse(info)
     sigma = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    if prob.cone_max is not None:   # the bounded coning's are u's, not the coning's
+        sigma.update({k: math.nan for k in RELEASE if k in sigma})
     cond = (th["Cdyn"], sigma.get("Cdyn", math.nan))
     if "CLalpha" in free and "Cdyn" in free:
         # C_dyn were C_Lα at its prior mean: the value along the data's degeneracy line and
