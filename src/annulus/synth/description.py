@@ -13,10 +13,13 @@ seed = 16
 nominal_roll_rps = 1.30   # optional: what the manifest's spin-up log says (default roll_rps)
 [coefficients]            # optional; Cdyn required, the rest default from the models table
 Cdyn = -0.10              #   (Cmalpha, CLalpha, CD)
-[release]                 # optional: alpha0_deg (default 4), phase0_deg, roll0_deg
+[release]                 # optional: alpha0_deg (default 4), phase0_deg, roll0_deg, and the
+                          #   transverse rate rate_rad_s (default 0) at rate_az_deg
 [effect]                  # optional; default none
 name = "periodic_forcing"
 params = { cm = 0.005, freq_hz = 0.83 }
+[effect2]                 # optional: a second, different effect (WORLD.md: a drop hides up
+                          #   to two), in the same form
 [film]                    # optional
 defects = "random"        # random (sizes drawn from WORLD.md's ranges by the seed) | none | max
 bit_depth = 8             # 8 or 16
@@ -26,6 +29,7 @@ motion_blur = true        # average over the 180-deg shutter's exposure (false: 
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -71,6 +75,17 @@ class DropDescription:
     film: Film = field(default_factory=Film)
     source: str | None = None  # the TOML file it came from
     side_look: SideLook | None = None  # tests: side footage unlike the reader's model
+    effect2: str = "none"
+    effect2_params: tuple[tuple[str, float], ...] = ()
+    release_rate_rad_s: float = 0.0    # the transverse rate the release leaves (WORLD.md)
+    release_rate_az_deg: float = 0.0
+
+    def params_of(self, name: str) -> dict[str, float] | None:
+        """The parameters of the hidden effect `name`, if the drop hides it (either one)."""
+        for e, p in ((self.effect, self.effect_params), (self.effect2, self.effect2_params)):
+            if e == name:
+                return dict(p)
+        return None
 
     @property
     def effect_kind(self) -> str:
@@ -83,12 +98,21 @@ class DropDescription:
     def sim_params(self) -> SimParams:
         """The simulator's parameters, with a motion ("sim") effect applied. Render effects
         (light_offset, camera_pose_error) leave the motion alone."""
-        sp = SimParams(model=self.model, p_rps=self.roll_rps, Cdyn=self.Cdyn,
+        m = self.model
+        # a free top with roll rate p and transverse rate w cones by atan(I w / (I_x p))
+        cone = math.degrees(math.atan(m.I_slug_ft2 * self.release_rate_rad_s
+                                      / (m.Ix_slug_ft2 * 2 * math.pi * abs(self.roll_rps))))
+        sp = SimParams(model=m, p_rps=self.roll_rps, Cdyn=self.Cdyn,
                        Cmalpha=self.Cmalpha, CLalpha=self.CLalpha, CD=self.CD,
                        alpha0_deg=self.alpha0_deg, phase0_deg=self.phase0_deg,
-                       roll0_deg=self.roll0_deg)
-        if self.effect_kind == "sim":
-            sp = apply_effect(sp, self.effect, self.params)
+                       roll0_deg=self.roll0_deg, cone_deg=cone,
+                       cone_az_deg=self.release_rate_az_deg)
+        # nonlinear_damping sets its c2 from the drop's own coefficients: applied last
+        sims = [(e, dict(p)) for e, p in ((self.effect, self.effect_params),
+                                           (self.effect2, self.effect2_params))
+                if e != "none" and effect(e).kind == "sim"]
+        for e, p in sorted(sims, key=lambda x: x[0] == "nonlinear_damping"):
+            sp = apply_effect(sp, e, p)
         return sp
 
     def with_film(self, **kw) -> DropDescription:
@@ -131,7 +155,7 @@ def _film(t: Table | None) -> Film:
 def description_from_dict(data: dict, source: str | Path | None = None) -> DropDescription:
     """Parse a description already loaded from TOML. Errors name the file and field."""
     top = Table(data, source)
-    top.unknown({"drop", "coefficients", "release", "effect", "film"})
+    top.unknown({"drop", "coefficients", "release", "effect", "effect2", "film"})
     d = top.table("drop")
     d.unknown({"id", "model", "roll_rps", "seed", "nominal_roll_rps"})
     try:
@@ -151,8 +175,11 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
     if opt["CD"] is not None and not CD_RANGE[0] <= opt["CD"] <= CD_RANGE[1]:
         raise c.error("CD", f"must be within [{CD_RANGE[0]:g}, {CD_RANGE[1]:g}]")
     r = top.table("release", required=False) or Table({}, source, "release")
-    r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg"})
+    r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg", "rate_rad_s", "rate_az_deg"})
     name, params = _effect(top.table("effect", required=False))
+    name2, params2 = _effect(top.table("effect2", required=False))
+    if name2 != "none" and name2 == name:
+        raise top.error("effect2", f"must differ from [effect] ({name})")
     return DropDescription(
         id=drop_id(d), model=m, roll_rps=roll, seed=seed,
         nominal_roll_rps=d.number("nominal_roll_rps", roll, lo=-ROLL_RPS_MAX, hi=ROLL_RPS_MAX),
@@ -160,7 +187,10 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
         alpha0_deg=r.number("alpha0_deg", 4.0, lo=0.0, hi=89.0),
         phase0_deg=r.number("phase0_deg", 0.0), roll0_deg=r.number("roll0_deg", 0.0),
         effect=name, effect_params=params, film=_film(top.table("film", required=False)),
-        source=str(source) if source is not None else None)
+        source=str(source) if source is not None else None, effect2=name2,
+        effect2_params=params2,
+        release_rate_rad_s=r.number("rate_rad_s", 0.0, lo=0.0, hi=1.0),
+        release_rate_az_deg=r.number("rate_az_deg", 0.0))
 
 
 def load_description(path: str | Path) -> DropDescription:
@@ -178,7 +208,12 @@ def description_dict(d: DropDescription) -> dict:
     out["coefficients"] = co
     out["release"] = {"alpha0_deg": d.alpha0_deg, "phase0_deg": d.phase0_deg,
                       "roll0_deg": d.roll0_deg}
+    if d.release_rate_rad_s:
+        out["release"].update(rate_rad_s=d.release_rate_rad_s,
+                              rate_az_deg=d.release_rate_az_deg)
     out["effect"] = {"name": d.effect, "params": dict(d.effect_params)}
+    if d.effect2 != "none":
+        out["effect2"] = {"name": d.effect2, "params": dict(d.effect2_params)}
     out["film"] = {"defects": d.film.defects, "bit_depth": d.film.bit_depth,
                    "motion_blur": d.film.motion_blur}
     if d.side_look is not None:

@@ -133,8 +133,9 @@ def make_body(desc: DropDescription) -> Body:
     if not math.isfinite(traj.t_net_s):
         raise InputError("the simulated drop never reaches the net", desc.source, "drop")
     off, az = 0.0, 0.0
-    if desc.effect == "light_offset":
-        off, az = desc.params["offset_in"], desc.params["az_deg"]
+    light = desc.params_of("light_offset")
+    if light is not None:
+        off, az = light["offset_in"], light["az_deg"]
     return Body(traj, desc.model, off, az, desc.side_look)
 
 
@@ -168,8 +169,8 @@ def plan_camera(desc: DropDescription, body: Body, profile: str,
     spec = camera_profile(profile)
     stated = spec.with_pose(jittered_pose(spec, desc.seed))
     true = stated
-    if desc.effect == "camera_pose_error":
-        p = desc.params
+    p = desc.params_of("camera_pose_error")
+    if p is not None:
         idx = int(round(p["camera_index"]))
         if not 0 <= idx < len(TOP_ORDER):
             raise InputError(f"camera_index must be 0..{len(TOP_ORDER) - 1}, got {idx}",
