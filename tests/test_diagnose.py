@@ -116,12 +116,12 @@ PAIRS = [("aero_trim", "light_offset"), ("air_current", "camera_pose_error"),
          ("mass_asymmetry", "roll_decay"), ("nutation", "nonlinear_static")]
 
 
-def _drop(effects, k):
+def _drop(effects, k, off_table=False):
     from annulus.diagnose.synthetic import hidden_effects_drop
 
     rng = np.random.default_rng(104729 * k + 31 * len(effects))
     fracs = tuple(float(x) for x in rng.uniform(0, 1, len(effects)))
-    return hidden_effects_drop(effects, fracs, int(rng.integers(1 << 30)))
+    return hidden_effects_drop(effects, fracs, int(rng.integers(1 << 30)), off_table=off_table)
 
 
 @pytest.mark.slow
@@ -152,17 +152,37 @@ def test_two_hidden_effects_are_named(pair, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("k", [1, 2, 3])
-def test_clean_drop_with_release_rate_is_none(k):
-    # every release leaves a transverse rate up to 0.04 rad/s: the baseline's, no cause
-    inp, truth = _drop(("none",), k)
+@pytest.mark.parametrize(("k", "off_table"), [(1, False), (2, False), (3, False), (4, True),
+                                              (5, True), (6, True)])
+def test_clean_drop_with_release_rate_is_none(k, off_table):
+    # every release leaves a transverse rate up to 0.04 rad/s: the baseline's, no cause; a
+    # body off the table (C_D, C_Lalpha, C_malpha) is measured, not a cause either
+    inp, truth = _drop(("none",), k, off_table)
     assert 0 < truth["release_rate_rad_s"] <= 0.04
     d = diagnose(inp)
     j = json.loads(json.dumps(d.to_json()))
     assert d.named_causes == () and j["named_causes"] == ["none"], d.evidence
     assert j["named_cause"] == "none" and j["extended"] is None and j["limit_cycle"] is None
     rel = j["baseline"]["release"]
-    assert rel["K1_deg_at_2s"] < 0.3 and rel["transverse_rate_rad_s"] < 0.1
+    # the release coning is bounded by WORLD.md's transverse rate
+    assert rel["K1_deg_at_2s"] < 0.1 and rel["transverse_rate_rad_s"] <= 0.04 + 1e-9
+    aero = j["baseline"]["aero"]
+    for name in ("CD", "CLalpha"):
+        want = truth["aero"][name]
+        assert abs(aero[name]["mean"] / want - 1) < 0.01, (name, aero[name], want)
+    assert abs(d.baseline.theta["Cdyn"] - truth["Cdyn"]) < 0.005
+
+
+@pytest.mark.slow
+def test_misled_match_fit_leaves_the_table_aero():
+    # an air current bends the path: the match fit's C_Lalpha is not the body's, so the
+    # diagnosis keeps the table's C_Lalpha and takes C_D from the fall
+    from annulus.diagnose.aero import measured_aero
+
+    inp, truth = _drop(("air_current",), 1)
+    aero, note = measured_aero(inp)
+    assert "CLalpha" not in aero and "table" in note
+    assert abs(aero["CD"][0] / truth["aero"]["CD"] - 1) < 0.02
 
 
 @pytest.mark.slow
