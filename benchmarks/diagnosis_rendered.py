@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import sys
 from pathlib import Path
 
@@ -82,12 +83,22 @@ def render(name: str, work: Path) -> Path:
     return out / "manifest.toml"
 
 
+def fused(name: str, work: Path):
+    """The case's fused drop, kept beside its clips (fusion is the slow part of a re-run)."""
+    cache = work / name / "fused.pickle"
+    if cache.is_file():
+        return pickle.loads(cache.read_bytes())
+    fd = fuse_drop(render(name, work), workers=2, progress=False)
+    cache.write_bytes(pickle.dumps(fd))
+    return fd
+
+
 def run(name: str, work: Path) -> dict:
     from annulus.diagnose.limit import settled_amplitude_deg
 
     c = ALL[name]
     desc = description_from_dict(c["desc"])
-    fd = fuse_drop(render(name, work), workers=2, progress=False)
+    fd = fused(name, work)
     d = diagnose(from_fused(fd, desc.model))
     truth = [e for e in (desc.effect, desc.effect2) if e != "none"]
     fit = d.extended.fit if d.extended is not None and d.extended.fit is not None \
@@ -140,7 +151,8 @@ def main() -> None:
                   f" +- {lc.get('sigma_deg', float('nan')):.2f} deg (6-DOF run on "
                   f"{lc.get('amplitude_deg_6dof', float('nan')):.2f}), truth run on "
                   f"{r['limit_truth_deg']:.2f} deg", flush=True)
-        print(f"{'':<28}{json.dumps({'aero': r['aero']})}", file=sys.stderr)
+        print(f"{'':<28}{json.dumps({'aero': r['aero'], 'notes': r['notes']})}",
+              file=sys.stderr)
 
 
 if __name__ == "__main__":

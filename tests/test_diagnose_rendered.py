@@ -2,7 +2,8 @@
 rendered (two top cameras, 2-5 s after release, random film defects), the clips tracked and
 fused, and the diagnosis handed only the fused drop. It must name the effect, recover its
 size within 20%, and bring the residual near the fused noise floor; a drop without an effect
-must raise no alarm."""
+must raise no alarm. A drop hiding two effects, its release leaving a transverse rate, must
+have both named."""
 
 from pathlib import Path
 
@@ -57,3 +58,26 @@ def test_rendered_effect_is_named(effect, tmp_path):
     assert abs(d.extended.size[key] / size - 1) <= 0.20, d.extended.size
     bound = RMS_OVER_FLOOR_LIGHT_OFFSET if effect == "light_offset" else RMS_OVER_FLOOR
     assert d.extended.fit.rms_deg <= bound * d.noise_floor_deg, d.evidence
+
+
+# two effects at once, the release with a transverse rate of 0.02 rad/s (WORLD.md: up to 0.04)
+PAIR = {"air_current": {"speed_fps": 2.0, "az_deg": 200.0}, "roll_decay": {"fraction": 0.3}}
+PAIR_SIZES = {"air_current": ("speed_fps", 2.0), "roll_decay": ("fraction", 0.3)}
+
+
+def test_rendered_two_effects_are_named(tmp_path):
+    (a, pa), (b, pb) = PAIR.items()
+    d = {"drop": {"id": "diag-pair", "model": "model1", "roll_rps": 1.3, "seed": 25},
+         "coefficients": {"Cdyn": -0.10},
+         "release": {"alpha0_deg": 4.0, "rate_rad_s": 0.02, "rate_az_deg": 130.0},
+         "film": {"defects": "random", "bit_depth": 8},
+         "effect": {"name": a, "params": pa}, "effect2": {"name": b, "params": pb}}
+    render_drop(plan_drop(description_from_dict(d), CAMERAS, WINDOW), tmp_path, workers=2,
+                progress=False)
+    fd = fuse_drop(tmp_path / "manifest.toml", workers=2, progress=False)
+    dg = diagnose(from_fused(fd, "model1"))
+    assert set(dg.named_causes) == set(PAIR), dg.evidence
+    for e, (key, size) in PAIR_SIZES.items():
+        got = dg.extended.size[f"{e}.{key}"]
+        assert abs(got / size - 1) <= 0.20, (e, got)
+    assert dg.release["transverse_rate_rad_s"] <= 0.04 + 1e-9

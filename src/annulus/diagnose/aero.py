@@ -21,18 +21,22 @@ MEASURED = ("CD", "CLalpha")
 # WORLD.md: a body departs from the table by at most these fractions
 RANGE = {"CD": 0.06, "CLalpha": 0.30}
 MARGIN_SIGMA = 2.0
+# the match fit's reduced chi-square up to which the paper's model describes the drop: a clean
+# rendered cone70 drop leaves 1.84 (film's small systematic errors, the match fit's own
+# warning is at 1.5); WORLD.md's effects leave hundreds to thousands
+S2_AERO = 4.0
 
 
 def measured_aero(inp: DiagnosisInput) -> tuple[dict[str, tuple[float, float]], str]:
     """{name: (mean, sigma)} for C_D and C_Lα, and a note on where they came from.
 
-    From the match fit of the drop where the paper's model describes it (s² within the match
-    fit's `S2_MAX`) and both lie within WORLD.md's range of bodies (`RANGE`, give or take
+    From the match fit of the drop where the paper's model describes it (s² within `S2_AERO`)
+    and both lie within WORLD.md's range of bodies (`RANGE`, give or take
     `MARGIN_SIGMA` sigma). Otherwise the drop hides something that misleads the match fit
     (an air current bends the path, a light off the axis the yaw): C_D then comes from the
     fall alone (with the table's prior), which none of WORLD.md's effects moves, and C_Lα
     from the table ({} without a fall either)."""
-    from annulus.match.fit import S2_MAX, fit_drop, table_priors
+    from annulus.match.fit import fit_drop, table_priors
 
     d = inp.data
     fall = {}
@@ -45,7 +49,7 @@ def measured_aero(inp: DiagnosisInput) -> tuple[dict[str, tuple[float, float]], 
         f = fit_drop(d)
     except (ValueError, FloatingPointError, ArithmeticError):
         return fall, "C_Lalpha from the table: the match fit failed"
-    if not (f.converged and f.s2 <= S2_MAX):
+    if not (f.converged and f.s2 <= S2_AERO):
         return fall, (f"C_Lalpha from the table{', C_D from the fall' if fall else ''}: the "
                       f"paper's model leaves s2 = {f.s2:.3g} in the match fit, whose "
                       "aerodynamics are then not the body's")
