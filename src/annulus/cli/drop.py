@@ -84,7 +84,7 @@ def analyse_drop(manifest: Path, out: Path, workers: int, rerun: bool,
     print(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies", file=sys.stderr)
     with Progress(2, f"annulus-drop: {m.id}: diagnosis and fit", unit="stage",
                   enabled=stages.progress) as bar:
-        diag = stages.diagnose(from_fused(fd, m.model), speed_fps=V)
+        diag = stages.diagnose(from_fused(fd, m.model, m.density_slug_ft3), speed_fps=V)
         bar.update()
         fit = stages.fit(data, profile=True)
         bar.update()
@@ -230,7 +230,7 @@ def _start_on_cluster(ids: dict[str, Path], client, workers: int, cache_dir) -> 
         except InputError:
             continue  # analyse_drop raises it again
         stages[mid].prefetch_fit(drop_data(fd, m.model, m.density_slug_ft3), profile=True)
-        stages[mid].prefetch_diagnose(from_fused(fd, m.model),
+        stages[mid].prefetch_diagnose(from_fused(fd, m.model, m.density_slug_ft3),
                                       speed_fps=_speed(fd.table, m.model))
     return stages
 
