@@ -2,7 +2,8 @@
 rendered (two top cameras, 2-5 s after release, random film defects), the clips tracked and
 fused, and the diagnosis handed only the fused drop. It must name the effect, recover its
 size within 20%, and bring the residual near the fused noise floor; a drop without an effect
-must raise no alarm."""
+must raise no alarm. A drop hiding two effects, its release leaving a transverse rate, must
+have both named."""
 
 from pathlib import Path
 
@@ -43,21 +44,12 @@ def _render(tmp: Path, effect: str) -> Path:
     return tmp / "manifest.toml"
 
 
-# Known regression since the two-cause diagnosis (issue 15), open there: on these renders
-# light_offset comes back with a spurious second cause (extended.size holds
-# "light_offset.offset_in"), and air_current's baseline fits an absurd release coning (51 deg)
-# that leaves its extension at 1.8x the noise floor. The first cause is still named right.
-REGRESSED = {"light_offset", "air_current"}
-
-
-@pytest.mark.parametrize("effect", [pytest.param(e, marks=pytest.mark.xfail(
-    strict=True, reason="issue 15: second-cause and release-coning regression on renders"))
-    if e in REGRESSED else e for e in CASES])
+@pytest.mark.parametrize("effect", list(CASES))
 def test_rendered_effect_is_named(effect, tmp_path):
     manifest = _render(tmp_path, effect)
     fd = fuse_drop(manifest, workers=2, progress=False)
     d = diagnose(from_fused(fd, "model1"))
-    assert d.named_cause == effect, d.evidence
+    assert d.named_causes == (() if effect == "none" else (effect,)), d.evidence
     if effect == "none":
         assert d.baseline.rms_deg <= RMS_OVER_FLOOR * d.noise_floor_deg
         assert abs(d.baseline.theta["Cdyn"] + 0.10) < 0.05
@@ -66,3 +58,26 @@ def test_rendered_effect_is_named(effect, tmp_path):
     assert abs(d.extended.size[key] / size - 1) <= 0.20, d.extended.size
     bound = RMS_OVER_FLOOR_LIGHT_OFFSET if effect == "light_offset" else RMS_OVER_FLOOR
     assert d.extended.fit.rms_deg <= bound * d.noise_floor_deg, d.evidence
+
+
+# two effects at once, the release with a transverse rate of 0.02 rad/s (WORLD.md: up to 0.04)
+PAIR = {"air_current": {"speed_fps": 2.0, "az_deg": 200.0}, "roll_decay": {"fraction": 0.3}}
+PAIR_SIZES = {"air_current": ("speed_fps", 2.0), "roll_decay": ("fraction", 0.3)}
+
+
+def test_rendered_two_effects_are_named(tmp_path):
+    (a, pa), (b, pb) = PAIR.items()
+    d = {"drop": {"id": "diag-pair", "model": "model1", "roll_rps": 1.3, "seed": 25},
+         "coefficients": {"Cdyn": -0.10},
+         "release": {"alpha0_deg": 4.0, "transverse_rate_rad_s": 0.02, "transverse_az_deg": 130.0},
+         "film": {"defects": "random", "bit_depth": 8},
+         "effect": {"name": a, "params": pa}, "effect2": {"name": b, "params": pb}}
+    render_drop(plan_drop(description_from_dict(d), CAMERAS, WINDOW), tmp_path, workers=2,
+                progress=False)
+    fd = fuse_drop(tmp_path / "manifest.toml", workers=2, progress=False)
+    dg = diagnose(from_fused(fd, "model1"))
+    assert set(dg.named_causes) == set(PAIR), dg.evidence
+    for e, (key, size) in PAIR_SIZES.items():
+        got = dg.extended.size[f"{e}.{key}"]
+        assert abs(got / size - 1) <= 0.20, (e, got)
+    assert dg.release["transverse_rate_rad_s"] <= 0.04 + 1e-9

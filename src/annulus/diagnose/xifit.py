@@ -3,8 +3,14 @@
 The same machinery as `match.fit` (σ-weighted components of ξ, C_Lα under its Gaussian
 prior, Levenberg-Marquardt on forward-difference Jacobians, covariance scaled by s²τ), over
 the baseline's parameters (C_dyn, C_mα, C_Lα, the release tilt and the release coning: every
-release leaves a small transverse rate, WORLD.md) plus an extension's (`extensions`). A body-fixed line's parameters
-enter linearly, so their Jacobian columns are exact and cost no simulation.
+release leaves a small transverse rate, WORLD.md) plus an extension's (`extensions`). A
+body-fixed line's parameters enter linearly, so their Jacobian columns are exact and cost no
+simulation.
+
+C_D and C_Lα's prior are the ones the data support (`DiagnosisInput.aero`, from the match
+fit's swerve and fall; the table's where the drop has neither). The release coning is
+bounded by what a release leaves (`RELEASE_RATE_MAX`, through a tanh map of its magnitude),
+except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
 
 The simulation steps 5 ms (`DT_S`): with the trajectory's cubic-Hermite interpolation the
 complex yaw then differs from a 1-ms run by under 1e-4 deg at any sample time (roll rates to
@@ -25,12 +31,19 @@ from annulus.diagnose.inputs import DiagnosisInput
 from annulus.match.forward import STEPS, residuals, sim_params, simulate_xi
 from annulus.match.problem import SCALE
 from annulus.match.uncertainty import ar_time, integrated_time, safe_inverse
-from annulus.physics.sixdof import SimParams
+from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg
 
 DT_S = 5.0e-3
 RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
-CLALPHA_SIGMA = 0.1   # as match.fit.CLALPHA_PRIOR_SIGMA
+CLALPHA_SIGMA = 0.1   # the table's C_Lα prior without a measurement (as match.fit's, rounded)
+U_STEP = 0.01             # the Jacobian's step in the bounded coning's internal u
+START_MAX = 0.5           # the bounded coning's start, at most this fraction of the bound
+
+
+def clalpha_prior(inp: DiagnosisInput) -> tuple[float, float]:
+    """C_Lα's Gaussian prior (mean, sigma): the measured one, else the table's."""
+    return inp.aero.get("CLalpha", (inp.model.CLalpha, CLALPHA_SIGMA))
 
 
 @dataclass(frozen=True)
@@ -48,6 +61,7 @@ class XiFit:
     resid_deg: np.ndarray  # complex residual ξ_obs - ξ_model per sample
     cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
     cov: np.ndarray | None = None   # covariance of `free`, in that order
+    release_bound: bool = True      # the coning held within a release's (False: nutation's)
 
     @property
     def cdyn(self) -> tuple[float, float]:
@@ -80,17 +94,42 @@ def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
 
 
 class _Problem:
-    def __init__(self, inp, theta, free, ext, sel, prior):
+    """The fit's residuals and Jacobian over the vector x of the free parameters. With
+    `cone_max` the release coning enters x as u, cone = cone_max tanh(|u|) u/|u|: smooth,
+    and never beyond the bound."""
+
+    def __init__(self, inp, theta, free, ext, sel, prior, cone_max=None):
         self.inp, self.theta, self.free, self.ext, self.sel = inp, dict(theta), list(free), \
             ext, sel
         self.prior = prior
+        self.cone_max = cone_max if "cone_x_deg" in self.free else None
         self.sub = replace(inp.data, t_s=inp.data.t_s[sel], xi_deg=inp.data.xi_deg[sel],
                            sigma_deg=inp.data.sigma_deg[sel])
         self._key, self._r = None, None
 
+    def _cone_ix(self):
+        return self.free.index("cone_x_deg"), self.free.index("cone_y_deg")
+
+    def pack(self, theta) -> np.ndarray:
+        x = np.array([theta[k] for k in self.free], float)
+        if self.cone_max is not None:
+            i, j = self._cone_ix()
+            c = math.hypot(x[i], x[j])
+            if c > 0:
+                # a start at most halfway to the bound, where tanh is not yet flat: a start
+                # on it (another model's coning pinned there) would hardly move
+                u = math.atanh(min(c / self.cone_max, START_MAX))
+                x[i], x[j] = x[i] * u / c, x[j] * u / c
+        return x
+
     def unpack(self, x):
         th = dict(self.theta)
         th.update(zip(self.free, map(float, x)))
+        if self.cone_max is not None:
+            i, j = self._cone_ix()
+            u = math.hypot(x[i], x[j])
+            f = self.cone_max * math.tanh(u) / u if u > 0 else 0.0
+            th["cone_x_deg"], th["cone_y_deg"] = float(x[i] * f), float(x[j] * f)
         return th
 
     def data_r(self, x):
@@ -119,6 +158,12 @@ class _Problem:
                 g = _line_basis(self.inp, self.sel) * (1 if k == "line_x_deg" else 1j)
                 J[:, j] = -np.concatenate([g.real / sig, g.imag / sig])
                 continue
+            if self.cone_max is not None and k in RELEASE:
+                h = U_STEP
+                x1 = np.array(x, float)
+                x1[j] += h
+                J[:, j] = (self._residuals(self.unpack(x1)) - r0) / h
+                continue
             h = STEPS.get(k) or self.ext.steps[k]
             th = dict(th0)
             th[k] += h
@@ -131,17 +176,23 @@ class _Problem:
 
 
 def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
-           sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = ()
-           ) -> XiFit:
-    """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`."""
+           sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = (),
+           release_bound: bool = True) -> XiFit:
+    """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`, the release
+    coning within a release's bound (`release_bound`) or free (nutation's)."""
     sel = np.arange(inp.data.n) if sel is None else sel
     theta = dict(NEUTRAL)
     theta.update(theta0)
+    if "CD" in inp.aero:   # held at the measured one
+        theta["CD"] = inp.aero["CD"][0]
     free = [k for k in BASE + ext.names if k not in hold]
-    prior = (inp.model.CLalpha, CLALPHA_SIGMA)
-    prob = _Problem(inp, theta, free, ext, sel, prior)
-    scale = np.array([SCALE.get(k) or ext.scales[k] for k in free])
-    sol = least_squares(prob.fun, np.array([theta[k] for k in free]), jac=prob.jac,
+    prior = clalpha_prior(inp)
+    cmax = release_cone_deg(inp.model, inp.data.p_rps, RELEASE_RATE_MAX) \
+        if release_bound else None
+    prob = _Problem(inp, theta, free, ext, sel, prior, cmax)
+    scale = np.array([1.0 if prob.cone_max is not None and k in RELEASE
+                      else SCALE.get(k) or ext.scales[k] for k in free])
+    sol = least_squares(prob.fun, prob.pack(theta), jac=prob.jac,
                         method="lm", x_scale=scale, ftol=1e-7, xtol=1e-7, gtol=1e-10,
                         max_nfev=max_nfev)
     th = prob.unpack(sol.x)
@@ -157,6 +208,8 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
     cov = safe_inverse(info)
     sigma = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
+    if prob.cone_max is not None:   # the bounded coning's are u's, not the coning's
+        sigma.update({k: math.nan for k in RELEASE if k in sigma})
     cond = (th["Cdyn"], sigma.get("Cdyn", math.nan))
     if "CLalpha" in free and "Cdyn" in free:
         # C_dyn were C_Lα at its prior mean: the value along the data's degeneracy line and
@@ -172,7 +225,7 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     resid = (r[:half] + 1j * r[half:]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
     return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid, cond, cov)
+                 bool(sol.success), resid, cond, cov, release_bound)
 
 
 def k1_at(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_s: float = 2.0

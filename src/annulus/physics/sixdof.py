@@ -45,7 +45,7 @@ def release_cone_deg(model: Model, p_rps: float, rate_rad_s: float) -> float:
     """The release coning (SimParams.cone_deg) of a transverse rate at release: a free top
     with roll rate p cones by atan(I w / (I_x p)) about its angular momentum."""
     return math.degrees(math.atan(model.I_slug_ft2 * rate_rad_s
-                                  / (model.Ix_slug_ft2 * 2 * math.pi * p_rps)))
+                                  / (model.Ix_slug_ft2 * 2 * math.pi * abs(p_rps))))
 
 
 @dataclass(frozen=True)

@@ -121,11 +121,11 @@ def speed_fps(table, model) -> float:
     return model.terminal_speed_fps()
 
 
-def diagnosis(st: Stages, fd, model, speed: float):
+def diagnosis(st: Stages, fd, model, speed: float, density: float):
     """The discrepancy diagnosis of the fused drop (its one call; the fit runs alongside)."""
     from annulus.diagnose.inputs import from_fused
 
-    return st.diagnose(from_fused(fd, model), speed_fps=speed)()
+    return st.diagnose(from_fused(fd, model, density), speed_fps=speed)()
 
 
 def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = None,
@@ -147,7 +147,7 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = No
     fitted = st.fit(data, profile=True)   # on the executor, while the diagnosis runs here
     speed = speed_fps(fd.table, m.model)
     say(f"annulus-drop: {m.id}: diagnosing the baseline's discrepancies")
-    diag = diagnosis(st, fd, m.model, speed)
+    diag = diagnosis(st, fd, m.model, speed, m.density_slug_ft3)
     fit = fitted()
     r = DropResult(m, fd, data, fit, diag, of_results(fit, diag, m.id), speed,
                    bracket_curves(fit, data), out, tuple(tables), tr.clips)

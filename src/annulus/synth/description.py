@@ -18,6 +18,8 @@ Cdyn = -0.10              #   (Cmalpha, CLalpha, CD)
 [effect]                  # optional; default none
 name = "periodic_forcing"
 params = { cm = 0.005, freq_hz = 0.83 }
+[effect2]                 # optional: a second, different effect (WORLD.md: a drop hides up
+                          #   to two), in the same form
 [film]                    # optional
 defects = "random"        # random (sizes drawn from WORLD.md's ranges by the seed) | none | max
 bit_depth = 8             # 8 or 16
@@ -76,6 +78,15 @@ class DropDescription:
     film: Film = field(default_factory=Film)
     source: str | None = None  # the TOML file it came from
     side_look: SideLook | None = None  # tests: side footage unlike the reader's model
+    effect2: str = "none"
+    effect2_params: tuple[tuple[str, float], ...] = ()
+
+    def params_of(self, name: str) -> dict[str, float] | None:
+        """The parameters of the hidden effect `name`, if the drop hides it (either one)."""
+        for e, p in ((self.effect, self.effect_params), (self.effect2, self.effect2_params)):
+            if e == name:
+                return dict(p)
+        return None
 
     @property
     def effect_kind(self) -> str:
@@ -88,15 +99,19 @@ class DropDescription:
     def sim_params(self) -> SimParams:
         """The simulator's parameters, with a motion ("sim") effect applied. Render effects
         (light_offset, camera_pose_error) leave the motion alone."""
-        sp = SimParams(model=self.model, p_rps=self.roll_rps, Cdyn=self.Cdyn,
+        m = self.model
+        sp = SimParams(model=m, p_rps=self.roll_rps, Cdyn=self.Cdyn,
                        Cmalpha=self.Cmalpha, CLalpha=self.CLalpha, CD=self.CD,
                        alpha0_deg=self.alpha0_deg, phase0_deg=self.phase0_deg,
                        roll0_deg=self.roll0_deg,
-                       cone_deg=release_cone_deg(self.model, self.roll_rps,
-                                                 self.release_rate_rad_s),
+                       cone_deg=release_cone_deg(m, self.roll_rps, self.release_rate_rad_s),
                        cone_az_deg=self.release_rate_az_deg)
-        if self.effect_kind == "sim":
-            sp = apply_effect(sp, self.effect, self.params)
+        # nonlinear_damping sets its c2 from the drop's own coefficients: applied last
+        sims = [(e, dict(p)) for e, p in ((self.effect, self.effect_params),
+                                           (self.effect2, self.effect2_params))
+                if e != "none" and effect(e).kind == "sim"]
+        for e, p in sorted(sims, key=lambda x: x[0] == "nonlinear_damping"):
+            sp = apply_effect(sp, e, p)
         return sp
 
     def with_film(self, **kw) -> DropDescription:
@@ -139,7 +154,7 @@ def _film(t: Table | None) -> Film:
 def description_from_dict(data: dict, source: str | Path | None = None) -> DropDescription:
     """Parse a description already loaded from TOML. Errors name the file and field."""
     top = Table(data, source)
-    top.unknown({"drop", "coefficients", "release", "effect", "film"})
+    top.unknown({"drop", "coefficients", "release", "effect", "effect2", "film"})
     d = top.table("drop")
     d.unknown({"id", "model", "roll_rps", "seed", "nominal_roll_rps"})
     try:
@@ -162,6 +177,9 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
     r.unknown({"alpha0_deg", "phase0_deg", "roll0_deg", "transverse_rate_rad_s",
                "transverse_az_deg"})
     name, params = _effect(top.table("effect", required=False))
+    name2, params2 = _effect(top.table("effect2", required=False))
+    if name2 != "none" and name2 == name:
+        raise top.error("effect2", f"must differ from [effect] ({name})")
     return DropDescription(
         id=drop_id(d), model=m, roll_rps=roll, seed=seed,
         nominal_roll_rps=d.number("nominal_roll_rps", roll, lo=-ROLL_RPS_MAX, hi=ROLL_RPS_MAX),
@@ -171,7 +189,9 @@ def description_from_dict(data: dict, source: str | Path | None = None) -> DropD
         release_rate_rad_s=r.number("transverse_rate_rad_s", 0.0, lo=0.0, hi=RELEASE_RATE_MAX),
         release_rate_az_deg=r.number("transverse_az_deg", 0.0),
         effect=name, effect_params=params, film=_film(top.table("film", required=False)),
-        source=str(source) if source is not None else None)
+        source=str(source) if source is not None else None, effect2=name2,
+        effect2_params=params2,
+)
 
 
 def load_description(path: str | Path) -> DropDescription:
@@ -192,6 +212,8 @@ def description_dict(d: DropDescription) -> dict:
                       "transverse_rate_rad_s": d.release_rate_rad_s,
                       "transverse_az_deg": d.release_rate_az_deg}
     out["effect"] = {"name": d.effect, "params": dict(d.effect_params)}
+    if d.effect2 != "none":
+        out["effect2"] = {"name": d.effect2, "params": dict(d.effect2_params)}
     out["film"] = {"defects": d.film.defects, "bit_depth": d.film.bit_depth,
                    "motion_blur": d.film.motion_blur}
     if d.side_look is not None:
