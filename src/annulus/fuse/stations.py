@@ -8,6 +8,7 @@ placed again in the vertical plane through the fused lateral position, with the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -15,7 +16,7 @@ import numpy as np
 from annulus.fuse.axes import axis_of
 from annulus.geometry.camera import Camera
 from annulus.track.run import ClipTrack
-from annulus.track.side.silhouette import side_geometry, station
+from annulus.track.side.silhouette import Station, side_geometry, station
 from annulus.world.registry import WORLD, Model
 
 SIDE_SPEED_FLOOR = 0.02
@@ -74,5 +75,21 @@ def side_stations(side: dict[str, ClipTrack], model: Model, top, notes: list):
             st = replace(st, sigma_speed_fps=max(st.sigma_speed_fps,
                                                  SIDE_SPEED_FLOOR * st.speed_fps),
                          sigma_z_ft=max(st.sigma_z_ft, 0.5))
-        stations[p] = st
+        stations[p] = with_clock(st, ct.clock)
     return stations, tracks
+
+
+def with_clock(st: Station, clock) -> Station:
+    """The station's sigmas with its camera's clock in them: a phase error delta_t places the
+    pass V delta_t off in height, a rate error scales the speed. The pass's own fit knows
+    neither (every frame shares them), yet at 60 ft/s a tenth of a millisecond is 0.07 in,
+    tens of times the fit's height sigma."""
+    if clock is None:
+        return st
+    s_tau = clock.sigma_tau_s if math.isfinite(clock.sigma_tau_s) else 0.0
+    s_rate = clock.sigma_fps / clock.fps if math.isfinite(clock.sigma_fps) else 0.0
+    # the pass's time is read on this clock at frame (t - tau) fps: its error, tau's and the rate's
+    n = (st.t_s - clock.tau_s) * clock.fps
+    s_t = math.hypot(s_tau, n * clock.sigma_fps / clock.fps ** 2 if s_rate else 0.0)
+    return replace(st, sigma_z_ft=math.hypot(st.sigma_z_ft, abs(st.vz_fps) * s_t),
+                   sigma_speed_fps=math.hypot(st.sigma_speed_fps, st.speed_fps * s_rate))

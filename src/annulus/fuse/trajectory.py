@@ -11,8 +11,14 @@ k = ρ C_D A / 2m; t0 allows a small offset between the release lamp and the rel
 Data: each side camera's station (c.g. height and speed at the middle of its pass, the
 strongest constraints), the release height, and each top camera's c.g. height track. A top
 camera's height comes from its range to the base, and a range is only as good as the circle's
-image size, so each top camera carries its own range scale (1 + eps): z_meas = C_z - (C_z -
-z)(1 + eps), C_z the camera's height. Without side cameras the scales are held at zero. The
+image size, so each top camera carries its own range scale (1 + eps) and a term that grows
+with the range, eta r / R0: z_meas = C_z - r (1 + eps + eta r / R0), r = C_z - z its range,
+C_z the camera's height. The second term is what a bias of the edges' image radius by a
+fixed fraction of a pixel does (the circle's radius in pixels falls as 1/r, so the range's
+relative error grows with r); without it the top tracks' curvature would claim the terminal
+speed to a few parts per million, and a bias of 0.01 px would pull it by 50 times that.
+eta's prior is `RANGE_BIAS` (the relative range error at R0 of a 0.02-px radius bias). Without
+side cameras both are held at zero. The
 top tracks' sigmas are their measured scatter, inflated by the square root of the frames per
 0.5 s (their errors are correlated frame to frame); a soft-L1 loss keeps outliers weak.
 """
@@ -28,6 +34,8 @@ from scipy.optimize import least_squares
 from annulus.world.registry import G_FT_S2
 
 BLOCK_S = 0.5
+R0_FT = 300.0       # the reference range of eta
+RANGE_BIAS = 1e-3   # relative range error at R0 of a 0.02-px bias of a 19-px image radius
 
 
 def speed(t, vt: float, t0: float) -> np.ndarray:
@@ -131,32 +139,36 @@ def fit_trajectory(stations: list, tracks: list[HeightTrack], z_release_ft: floa
     nt = len(tracks)
 
     def unpack(x):
-        return x[0], x[1], (x[2:2 + nt] if scale_free else np.zeros(nt))
+        if not scale_free:
+            return x[0], x[1], np.zeros(nt), np.zeros(nt)
+        return x[0], x[1], x[2:2 + nt], x[2 + nt:2 + 2 * nt]
 
     def fun(x):
-        vt, t0, eps = unpack(x)
+        vt, t0, eps, eta = unpack(x)
         r = []
         for st in stations:
             z = z_release_ft - distance(st.t_s, vt, t0)
             r.append((st.z_ft - z) / st.sigma_z_ft)
             r.append((st.speed_fps - speed(st.t_s, vt, t0)) / st.sigma_speed_fps)
-        for tr, s, e in zip(tracks, tr_sig, eps):
+        for tr, s, e, h in zip(tracks, tr_sig, eps, eta):
             z = z_release_ft - distance(tr.t_s, vt, t0)
-            zm = tr.camera_z_ft - (tr.camera_z_ft - z) * (1 + e)
+            rng = tr.camera_z_ft - z
+            zm = tr.camera_z_ft - rng * (1 + e + h * rng / R0_FT)
             r.append((tr.z_ft - zm) / s)
         r.append(np.array([x[1] / 0.05]))  # t0 prior: the lamp marks release to ~0.05 s
         if scale_free:
-            r.append(x[2:2 + nt] / 0.02)    # range scales within a few percent
+            r.append(eps / 0.02)    # range scales within a few percent
+            r.append(eta / RANGE_BIAS)
         return np.concatenate([np.atleast_1d(np.asarray(v, float)) for v in r])
 
-    x0 = np.concatenate([[vt_guess, 0.0], np.zeros(nt if scale_free else 0)])
+    x0 = np.concatenate([[vt_guess, 0.0], np.zeros(2 * nt if scale_free else 0)])
     res = least_squares(fun, x0, loss="soft_l1", f_scale=3.0,
                         x_scale=np.concatenate([[1.0, 0.01], np.full(len(x0) - 2, 1e-3)]))
     J = res.jac
     dof = max(len(res.fun) - len(x0), 1)
     s2 = max(1.0, float(np.sum(res.fun ** 2)) / dof)
     cov_full = np.linalg.pinv(J.T @ J) * s2
-    vt, t0, eps = unpack(res.x)
+    vt, t0, eps, _ = unpack(res.x)
     resid: dict[str, dict] = {}
     for st in stations:
         resid[st.profile] = {
