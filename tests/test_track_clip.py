@@ -1,22 +1,20 @@
-"""annulus-track on the project's own rendered clips: accuracy against the renderer's truth,
-statuses, marks, the rerun recording, and bad input."""
+"""annulus-track on the project's own rendered clips with film defects: accuracy against the
+renderer's truth, statuses and marks. The CLI (CSV, the rerun recording, damaged frames, bad
+input) and the workers' independence are tested on the fixtures (test_fixtures.py)."""
 
-import shutil
 import tomllib
 from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
-from annulus.cli.track import main
 from annulus.footage.sidecar import read_sidecar
 from annulus.synth.description import load_description
 from annulus.synth.drop import plan_drop, render_drop
 from annulus.track.accuracy import compare
-from annulus.track.run import CHUNK, COLUMNS, STATUSES, track_clip
+from annulus.track.run import COLUMNS, STATUSES, track_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -88,67 +86,7 @@ def test_accuracy_with_every_defect_at_its_largest(max_clip, cam, limit):
     assert (got == "damaged").all()
 
 
-def test_cli_csv_and_rerun_recording(random_clip, tmp_path, capsys):
-    from rerun.chunk import RrdReader
-
-    out, _ = random_clip
-    rrd = tmp_path / "t.rrd"
-    rc = main([str(out / "clips" / "mitchel10"), "--camera", "mitchel10", "--rerun", str(rrd),
-               "--out", str(tmp_path / "t.csv")])
-    assert rc == 0
-    t = pd.read_csv(tmp_path / "t.csv")
-    assert list(t.columns[: len(COLUMNS)]) == COLUMNS
-    paths = set(RrdReader(rrd).store().schema().entity_paths())
-    paths = {str(p) for p in paths}
-    for p in ("/camera/mitchel10/image", "/camera/mitchel10/annulus", "/camera/mitchel10/light",
-              "/camera/mitchel10/fiducial", "/track/alpha_t/mitchel10",
-              "/track/phase/mitchel10", "/track/roll/mitchel10"):
-        assert p in paths
-
-
-def test_damaged_frame_is_flagged_not_fatal(random_clip, tmp_path, capsys):
-    out, _ = random_clip
-    clip = tmp_path / "mitchel10"
-    shutil.copytree(out / "clips" / "mitchel10", clip)
-    frames = sorted(clip.glob("frame_*.png"))
-    victim = frames[-10]
-    victim.write_bytes(victim.read_bytes()[:5000])  # truncated scan
-    black, white = frames[-20], frames[-15]  # splices
-    cv2.imwrite(str(black), np.zeros((752, 1024), np.uint8))
-    cv2.imwrite(str(white), np.full((752, 1024), 255, np.uint8))
-    assert main([str(clip), "--camera", "mitchel10", "--model", "model3"]) == 0
-    t = pd.read_csv(pd.io.common.StringIO(capsys.readouterr().out)).set_index("frame")
-    for f in (victim, black, white):
-        assert t.loc[int(f.stem.split("_")[1]), "status"] == "damaged"
-    assert (t.status == "ok").sum() >= 40
-
-
-@pytest.mark.parametrize("args,msg", [
-    (["{clip}", "--camera", "milliken10"], "sidecar says 'mitchel10'"),
-    (["{missing}", "--camera", "mitchel10"], "clip not found"),
-    (["{clip}", "--camera", "mitchel10", "--workers", "0"], "--workers"),
-    (["{clip}", "--camera", "nope"], "invalid choice"),
-])
-def test_bad_input_is_one_line_exit_2(random_clip, tmp_path, capsys, args, msg):
-    out, _ = random_clip
-    argv = [a.format(clip=out / "clips" / "mitchel10", missing=tmp_path / "gone") for a in args]
-    assert main(argv) == 2
-    err = capsys.readouterr().err
-    assert msg in err and err.count("\n") == 1 and "Traceback" not in err
-
-
 @pytest.mark.parametrize("cam,limit", [("milliken10", 0.10), ("mitchel6", 0.18)])
 def test_far_range_accuracy_with_every_defect_at_its_largest(far_clip, cam, limit):
     out, d = far_clip
     _check(out, d, cam, limit)
-
-
-def test_results_do_not_depend_on_the_workers(random_clip):
-    """Each run of CHUNK frames starts from no prior on any number of workers, so one worker
-    and two give the same table, value for value."""
-    out, d = random_clip
-    clip = out / "clips" / "milliken6"
-    one, _ = track_clip(clip, read_sidecar(clip), d.model, workers=1, progress=False)
-    two, _ = track_clip(clip, read_sidecar(clip), d.model, workers=2, progress=False)
-    assert len(one.table) > CHUNK   # the clip spans more than one run
-    pd.testing.assert_frame_equal(one.table, two.table, check_exact=True)
