@@ -31,6 +31,11 @@ WRITERS = {  # name: fourcc, extension, backend, parameters, written as colour
     "mjpg-q100": ("MJPG", "avi", cv2.CAP_OPENCV_MJPEG, [cv2.VIDEOWRITER_PROP_QUALITY, 100], True),
     "mjpg-ffmpeg": ("MJPG", "avi", cv2.CAP_FFMPEG, [], True),  # cv2.VideoWriter's default
     "mp4v": ("mp4v", "mp4", cv2.CAP_FFMPEG, [cv2.VIDEOWRITER_PROP_IS_COLOR, 0], False),
+    # VP9 in MP4, the wheel's only modern inter-frame encoder (no H.264 in it), by its CRF
+    "vp09-crf4": ("vp09", "mp4", cv2.CAP_FFMPEG,
+                  [cv2.VIDEOWRITER_PROP_IS_COLOR, 0, cv2.VIDEOWRITER_PROP_CRF, 4], False),
+    "vp09-crf16": ("vp09", "mp4", cv2.CAP_FFMPEG,
+                   [cv2.VIDEOWRITER_PROP_IS_COLOR, 0, cv2.VIDEOWRITER_PROP_CRF, 16], False),
 }
 
 
@@ -55,6 +60,8 @@ def main() -> None:
     p.add_argument("--window", default="4.0:4.6")
     p.add_argument("--defects", default="random")
     p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--writers", default=",".join(WRITERS), help="comma-separated, of: "
+                   + ", ".join(WRITERS))
     a = p.parse_args()
     from annulus.synth.description import load_description
     from annulus.synth.drop import plan_drop, render_drop
@@ -72,7 +79,7 @@ def main() -> None:
     print(f"PNG clip: alpha_t RMS {base:.4f} deg")
     files = {int(f.stem.split("_")[1]): f for f in folder.glob("frame_*.png")}
     first_data = truth.frame[truth.segment == "data"].min()
-    for writer in WRITERS:
+    for writer in a.writers.split(","):
         for part in ("reel", "data"):
             nums = np.array(sorted(k for k in files if part == "reel" or k >= first_data))
             vdir = out / "videos" / f"{writer}_{part}"

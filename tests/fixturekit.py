@@ -32,17 +32,25 @@ class FixtureDrop:
     def trajectory(self) -> pd.DataFrame:
         return pd.read_csv(self.truth_dir / "trajectory.csv")
 
-    def clip(self, cam: str, window: tuple[float, float] | None = None) -> Path:
-        """The clip folder; with `window`, a copy holding the release segment and only the
-        data frames stamped in [t0, t1] (a scan of a shorter data segment)."""
-        name = cam if window is None else f"{cam}_{window[0]:g}_{window[1]:g}"
+    def clip(self, cam: str, window: tuple[float, float] | None = None,
+             release_s: float | None = None) -> Path:
+        """The clip folder; with `window`, only the data frames stamped in [t0, t1] (a scan
+        of a shorter data segment); with `release_s`, only the release segment's frames
+        within that many seconds of release (a shorter release segment)."""
+        name = "_".join([cam] + ([f"{window[0]:g}_{window[1]:g}"] if window else [])
+                        + ([f"r{release_s:g}"] if release_s else []))
         folder = self.root / "clips" / name
         if not folder.exists():
             keep = None
-            if window is not None:
+            if window is not None or release_s is not None:
                 t = self.truth(cam)
-                sel = (t.segment == "release") | t.t_s.between(*window)
-                keep = {f"frame_{int(k):06d}.png" for k in t.frame[sel]}
+                rel = t.segment == "release"
+                if release_s is not None:
+                    rel &= t.t_s.abs() <= release_s
+                data = t.segment == "data"
+                if window is not None:
+                    data &= t.t_s.between(*window)
+                keep = {f"frame_{int(k):06d}.png" for k in t.frame[rel | data]}
             _unpack(cam, folder, keep)
         return folder
 

@@ -18,14 +18,19 @@ from annulus.world.registry import WORLD
 from fixturekit import FIXTURES, SIDE, TOP
 
 FUSED = (*TOP, "side154")
+# to keep this fast: the top clips' data cut to side154's pass, every release segment to
+# +-0.25 s (the pulses at -0.2 ... 0.2 s and the lamp going dark), as a shorter scan would be
+TOP_WINDOW = (5.95, 6.45)
+RELEASE_S = 0.25
 
 
 def _true_fps(cam):
     return tomllib.loads((FIXTURES / "truth" / f"{cam}.toml").read_text())["fps_true"]
 
 
-def _track(fixture_drop, cam, workers=2):
-    clip = fixture_drop.clip(cam)
+def _track(fixture_drop, cam, workers=1):
+    clip = fixture_drop.clip(cam, TOP_WINDOW if cam in TOP else None,
+                             RELEASE_S if cam in FUSED else None)
     return track_clip(clip, read_sidecar(clip), fixture_drop.model, workers=workers,
                       progress=False)[0]
 
@@ -55,7 +60,7 @@ def test_top_reader_against_truth(tracks, fixture_drop, cam, limit):
     rel = t.merge(truth, on="frame").segment == "release"
     assert (t.status[rel.to_numpy()] == "release_segment").all()
     c = compare(t, truth)
-    assert c["n_ok"] == (truth.segment == "data").sum()   # every data frame
+    assert c["n_ok"] == truth.t_s.between(*TOP_WINDOW).sum()   # every data frame
     assert c["alpha_rms_deg"] <= limit
     assert c["phase_rms_deg"] <= 0.08
     assert c["range_rms_pct"] <= 0.02
@@ -89,7 +94,7 @@ def test_fusion_against_truth(tracks, fixture_drop):
     traj = fixture_drop.trajectory()
     f = fd.table[np.isfinite(fd.table.alpha_t_deg)]
     tr = truth_on(traj, f.t_s.to_numpy())
-    assert len(f) >= 90 and (f.n_cameras >= 3).mean() > 0.9
+    assert len(f) >= 45 and (f.n_cameras >= 3).mean() > 0.9
     assert np.sqrt(np.mean((f.alpha_t_deg.to_numpy() - tr.alpha_t_deg.to_numpy()) ** 2)) <= 0.03
     assert not fd.used["excluded"] and fd.used["stations"] == ["side154"]
     st = fd.stations["side154"]
@@ -102,9 +107,9 @@ def test_fusion_against_truth(tracks, fixture_drop):
 def test_results_do_not_depend_on_the_workers(tracks, fixture_drop):
     """Each run of CHUNK frames starts from no prior on any number of workers, so one worker
     and two give the same table, value for value."""
-    one = _track(fixture_drop, "mitchel10", workers=1)
-    assert len(one.table) > 3 * CHUNK
-    pd.testing.assert_frame_equal(one.table, tracks["mitchel10"].table, check_exact=True)
+    two = _track(fixture_drop, "mitchel10", workers=2)
+    assert len(two.table) > CHUNK
+    pd.testing.assert_frame_equal(tracks["mitchel10"].table, two.table, check_exact=True)
 
 
 # ---------------------------------------------------------------- annulus-track

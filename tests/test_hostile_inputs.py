@@ -684,6 +684,7 @@ def test_non_ascii_digit_names_beside_frames_are_ignored(tmp_path, capsys):
     assert list(pd.read_csv(out).frame) == [1, 2, 3]
 
 
+@pytest.mark.slow  # starts a pool of workers: 15-30 s on a loaded machine
 def test_workers_capped_at_the_cores(tmp_path, capsys):
     assert cap_workers(1000) == (os.cpu_count() or 1)
     with pytest.raises(InputError):

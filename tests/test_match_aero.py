@@ -57,6 +57,7 @@ def z_scores():
     return {k: np.array(v) for k, v in z.items()}, np.array(err)
 
 
+@pytest.mark.slow  # z_scores: 40 fits, 15-60 s on a loaded machine
 @pytest.mark.parametrize("name", ["Cdyn", "CLalpha", "CD"])
 def test_one_sigma_coverage_off_the_table(z_scores, name):
     z, _ = z_scores
@@ -66,6 +67,7 @@ def test_one_sigma_coverage_off_the_table(z_scores, name):
     assert np.abs(z[name]).max() < 4.5
 
 
+@pytest.mark.slow  # z_scores
 def test_cdyn_stands_without_the_table(z_scores):
     # 25 % off the table in C_Lα moved C_dyn by about 0.06 when C_Lα came from the table
     _, err = z_scores

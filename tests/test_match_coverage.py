@@ -55,6 +55,7 @@ def z_scores():
     return {k: np.array(v) for k, v in z.items()}, np.array(conv)
 
 
+@pytest.mark.slow  # z_scores: 50-100 s of fits on a loaded machine
 def test_cdyn_one_sigma_coverage(z_scores):
     z, conv = z_scores
     assert conv.all()
@@ -64,6 +65,7 @@ def test_cdyn_one_sigma_coverage(z_scores):
     assert np.abs(z["Cdyn"]).max() < 4.5  # no fit lost in a wrong valley
 
 
+@pytest.mark.slow  # z_scores
 def test_other_coefficients_are_calibrated_too(z_scores):
     z, _ = z_scores
     for name in ("Cmalpha", "CLalpha"):

@@ -12,6 +12,7 @@ import math
 from functools import partial
 
 import numpy as np
+import pytest
 
 from annulus.track import artificial as art
 from annulus.track.frame import measure_frame
@@ -50,6 +51,7 @@ def _case(seed: int):
     return sc, frame.astype(np.float32), empty.astype(np.float32)
 
 
+@pytest.mark.slow  # about 25 s on a loaded machine
 def test_mesh_line_along_the_edge():
     errs = {"plain": [], "known": []}
     for seed in range(8):

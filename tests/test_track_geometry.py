@@ -113,6 +113,7 @@ def test_calibrated_sigmas_follow_the_series_scatter(scale):
     assert np.median(clean / stated) < 0.1
 
 
+@pytest.mark.slow  # about 10 s on a loaded machine
 def test_smoothed_sigmas_at_the_ends_of_a_run():
     """smooth_axes' sigmas against the scatter of its own output over many noise draws:
     within 4 % at every position, the ends (one cubic evaluated off its window's centre,

@@ -15,7 +15,10 @@ def _levels(stamps, fps, rng, grain=1.0):
     return 10 + 228 * np.minimum(1, ov / 0.004) + rng.normal(0, grain, len(stamps))
 
 
-@pytest.mark.parametrize("fps,gap", [(97.5, 342), (102.1, 131), (100.4, 57)])
+# each case fits some 40 local clocks: 7-11 s on a loaded machine, so one is in the fast tier
+@pytest.mark.parametrize("fps,gap", [pytest.param(97.5, 342, marks=pytest.mark.slow),
+                                     (102.1, 131),
+                                     pytest.param(100.4, 57, marks=pytest.mark.slow)])
 def test_a_scan_gap_is_found_from_the_pulse_phase(fps, gap):
     rng = np.random.default_rng(gap)
     film = np.concatenate([np.arange(100), 100 + gap + np.arange(120)])
