@@ -1,10 +1,11 @@
 """A rendered clip tracked from its PNG frames and from video files made of them (issue 16):
 MJPEG-AVI (OpenCV's own writer at quality 100, and FFmpeg's, the default backend, at its
-default quality) and MP4 (mp4v, grey; OpenCV gives it no quality
-setting), each as one reel (release + data segment) and as the data segment alone.
+default quality) and MP4: mp4v (grey; its quality cannot be set through OpenCV) and VP9
+(`vp09`, OpenCV's VIDEOWRITER_PROP_CRF at 4 and 16; the opencv-python wheel has no H.264
+encoder), each as one reel (release + data segment) and as the data segment alone.
 
     python benchmarks/video_scan.py [--out DIR] [--camera mitchel10] [--window 4.0:4.6]
-                                    [--defects random] [--seed 5]
+                                    [--defects random] [--seed 5] [--writers mp4v,vp09-crf4]
 
 Prints, per file: data frames measured (status ok) of the data frames in it, alpha_t RMS
 against the renderer's truth (t >= 2 s, ok frames) and its ratio to the PNG clip's, the

@@ -4,7 +4,7 @@ Renders the drop's footage if it is missing, runs the analysis of annulus-drop o
 fuse, fit, report, recording), and prints where the report is and, last, the verdict.
 
 The first run renders the footage: about 4-6 minutes on two cores in all, writing about
-1.3 GB of footage and 60 MB of results; a re-run reuses the footage and every finished stage.
+1.3 GB of footage and 40 MB of results; a re-run reuses the footage and every finished stage.
 
 The drop's description is package data (`annulus/synth/demo/drop16.toml`), so the demo runs
 from an installed wheel; `pipelines/drop16.toml` in the source checkout links to it.
@@ -38,7 +38,7 @@ def demo_description() -> Path:
 RENDER_MIN = (3, 4)        # minutes to render the footage
 ANALYSE_MIN = (1, 2)       # minutes to track, fuse, fit, diagnose and record it
 FOOTAGE_GB = 1.3           # the rendered clips
-RESULTS_MB = 60            # report, tables, figures, drop.rrd (about 40 MB) and the cache
+RESULTS_MB = 40            # report, tables, figures, drop.rrd (28 MB) and the cache: 41 MB
 
 
 def cost_note(rendering: bool) -> str:
