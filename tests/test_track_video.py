@@ -1,7 +1,7 @@
-"""annulus-track on a rendered clip written as video files (issue 16): MJPEG-AVI and MP4, the
-release and data segments as one reel is scanned, and the data segment alone. The segments
-come from the pictures, t = 0 from the lamps and the fall; the data frames are measured as
-from the PNG clip."""
+"""annulus-track on a rendered clip written as video files (issue 16): MJPEG-AVI and MP4 (VP9
+and mp4v), the release and data segments as one reel is scanned, and the data segment alone.
+The segments come from the pictures, t = 0 from the lamps and the fall; the data frames are
+measured as from the PNG clip."""
 
 import shutil
 from dataclasses import replace
@@ -24,10 +24,13 @@ CAM = "mitchel10"
 pytestmark = pytest.mark.slow
 
 # (fourcc, extension, writer backend, writer parameters). MJPEG at quality 100 (an archival
-# scan); OpenCV's mp4v writer has no quality setting (about 0.1 bit a pixel here).
+# scan); MP4 as VP9 at CRF 4 (the opencv-python wheel has no H.264 encoder; VP9 is its modern
+# inter-frame one) and as mp4v, whose quality OpenCV cannot set (about 0.1 bit a pixel here).
 CODECS = {
     "mjpg": ("MJPG", "avi", cv2.CAP_OPENCV_MJPEG, [cv2.VIDEOWRITER_PROP_QUALITY, 100], True),
     "mp4v": ("mp4v", "mp4", cv2.CAP_FFMPEG, [cv2.VIDEOWRITER_PROP_IS_COLOR, 0], False),
+    "vp09": ("vp09", "mp4", cv2.CAP_FFMPEG,
+             [cv2.VIDEOWRITER_PROP_IS_COLOR, 0, cv2.VIDEOWRITER_PROP_CRF, 4], False),
 }
 
 
@@ -101,10 +104,11 @@ def test_video_measures_the_data_frames(clip, codec, part):
 
 
 @pytest.mark.parametrize("codec", [
-    "mjpg",
+    "mjpg", "vp09",
     pytest.param("mp4v", marks=pytest.mark.xfail(
         strict=True, reason="OpenCV's mp4v writer (no quality setting, ~0.1 bit a pixel) "
-                            "leaves alpha_t RMS about 4x the PNG clip's")),
+                            "leaves alpha_t RMS 2.9-3.8x the PNG clip's "
+                            "(benchmarks/video_scan.py); MP4 meets the bar as VP9")),
 ])
 def test_alpha_within_1p5x_of_the_png_clip(clip, codec):
     _, _, truth, png, _ = clip
