@@ -1,10 +1,11 @@
 """A rendered clip tracked from its PNG frames and from video files made of them (issue 16):
 MJPEG-AVI (OpenCV's own writer at quality 100, and FFmpeg's, the default backend, at its
-default quality) and MP4 (mp4v, grey; OpenCV gives it no quality
-setting), each as one reel (release + data segment) and as the data segment alone.
+default quality) and MP4: mp4v (grey; its quality cannot be set through OpenCV) and VP9
+(`vp09`, OpenCV's VIDEOWRITER_PROP_CRF at 4 and 16; the opencv-python wheel has no H.264
+encoder), each as one reel (release + data segment) and as the data segment alone.
 
     python benchmarks/video_scan.py [--out DIR] [--camera mitchel10] [--window 4.0:4.6]
-                                    [--defects random] [--seed 5]
+                                    [--defects random] [--seed 5] [--writers mp4v,vp09-crf4]
 
 Prints, per file: data frames measured (status ok) of the data frames in it, alpha_t RMS
 against the renderer's truth (t >= 2 s, ok frames) and its ratio to the PNG clip's, the
@@ -31,6 +32,11 @@ WRITERS = {  # name: fourcc, extension, backend, parameters, written as colour
     "mjpg-q100": ("MJPG", "avi", cv2.CAP_OPENCV_MJPEG, [cv2.VIDEOWRITER_PROP_QUALITY, 100], True),
     "mjpg-ffmpeg": ("MJPG", "avi", cv2.CAP_FFMPEG, [], True),  # cv2.VideoWriter's default
     "mp4v": ("mp4v", "mp4", cv2.CAP_FFMPEG, [cv2.VIDEOWRITER_PROP_IS_COLOR, 0], False),
+    # VP9 in MP4, the wheel's only modern inter-frame encoder (no H.264 in it), by its CRF
+    "vp09-crf4": ("vp09", "mp4", cv2.CAP_FFMPEG,
+                  [cv2.VIDEOWRITER_PROP_IS_COLOR, 0, cv2.VIDEOWRITER_PROP_CRF, 4], False),
+    "vp09-crf16": ("vp09", "mp4", cv2.CAP_FFMPEG,
+                   [cv2.VIDEOWRITER_PROP_IS_COLOR, 0, cv2.VIDEOWRITER_PROP_CRF, 16], False),
 }
 
 
@@ -55,6 +61,8 @@ def main() -> None:
     p.add_argument("--window", default="4.0:4.6")
     p.add_argument("--defects", default="random")
     p.add_argument("--seed", type=int, default=5)
+    p.add_argument("--writers", default=",".join(WRITERS), help="comma-separated, of: "
+                   + ", ".join(WRITERS))
     a = p.parse_args()
     from annulus.synth.description import load_description
     from annulus.synth.drop import plan_drop, render_drop
@@ -72,7 +80,7 @@ def main() -> None:
     print(f"PNG clip: alpha_t RMS {base:.4f} deg")
     files = {int(f.stem.split("_")[1]): f for f in folder.glob("frame_*.png")}
     first_data = truth.frame[truth.segment == "data"].min()
-    for writer in WRITERS:
+    for writer in a.writers.split(","):
         for part in ("reel", "data"):
             nums = np.array(sorted(k for k in files if part == "reel" or k >= first_data))
             vdir = out / "videos" / f"{writer}_{part}"
