@@ -20,6 +20,13 @@ from annulus.track.side.silhouette import Station, side_geometry, station
 from annulus.world.registry import WORLD, Model
 
 SIDE_SPEED_FLOOR = 0.02
+# What the pass's own fit cannot see, every frame sharing it: the camera's surveyed pose and
+# the silhouette's centroid against the c.g. (an outline off by a machinist's 0.02 in, a
+# lateral position 0.003 ft off along the line of sight). A careful experimentalist's bounds,
+# about twice what the rendered drops and the perturbed side footage show (0.006-0.011 ft in
+# height, 0.004-0.025 % in speed): they keep the fall from claiming C_D to parts per million.
+SIDE_Z_SYSTEMATIC_FT = 0.01
+SIDE_SPEED_SYSTEMATIC = 2e-4
 
 
 def _interp(grid: np.ndarray, y: np.ndarray):
@@ -80,10 +87,13 @@ def side_stations(side: dict[str, ClipTrack], model: Model, top, notes: list):
 
 
 def with_clock(st: Station, clock) -> Station:
-    """The station's sigmas with its camera's clock in them: a phase error delta_t places the
+    """The station's sigmas with its systematic bounds and its camera's clock in them: a phase error delta_t places the
     pass V delta_t off in height, a rate error scales the speed. The pass's own fit knows
     neither (every frame shares them), yet at 60 ft/s a tenth of a millisecond is 0.07 in,
     tens of times the fit's height sigma."""
+    st = replace(st, sigma_z_ft=math.hypot(st.sigma_z_ft, SIDE_Z_SYSTEMATIC_FT),
+                 sigma_speed_fps=math.hypot(st.sigma_speed_fps,
+                                            SIDE_SPEED_SYSTEMATIC * st.speed_fps))
     if clock is None:
         return st
     s_tau = clock.sigma_tau_s if math.isfinite(clock.sigma_tau_s) else 0.0
