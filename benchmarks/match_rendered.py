@@ -53,7 +53,8 @@ def run_drop(name: str, work: Path, workers: int) -> dict:
     fd = fuse_drop(out / "manifest.toml", workers=workers)
     t1 = time.time()
     m = read_manifest(out / "manifest.toml")
-    fit = fit_drop(drop_data(fd, desc.model, m.density_slug_ft3))
+    data = drop_data(fd, desc.model, m.density_slug_ft3)
+    fit = fit_drop(data)
     t2 = time.time()
     sp = desc.sim_params()
     r = {"name": name, "model": desc.model.id, "p_rps": desc.roll_rps,
@@ -63,6 +64,10 @@ def run_drop(name: str, work: Path, workers: int) -> dict:
     r["cdyn_z"] = r["cdyn_err"] / r["cdyn_sigma"] if r["cdyn_sigma"] > 0 else math.inf
     for k in PCT_TOL:
         r[f"{k}_err_pct"] = 100 * (fit.value(k) / sp.coeff(k) - 1)
+        r[f"{k}_z"] = (fit.value(k) - sp.coeff(k)) / fit.sigma(k)
+    if data.cd_fall is not None:  # C_D from the fall alone, before the joint fit
+        r["cd_fall_err_pct"] = 100 * (data.cd_fall[0] / sp.coeff("CD") - 1)
+        r["cd_fall_z"] = (data.cd_fall[0] - sp.coeff("CD")) / data.cd_fall[1]
     c = fused_errors(fd, out / "truth", sp.coeff("Cmalpha"))
     r["speed_rms_pct"] = c.get("speed_rms_err_pct", math.nan)
     r["pass"] = bool(abs(r["cdyn_err"]) <= CDYN_TOL and r["cdyn_sigma"] <= CDYN_SIGMA_MAX
@@ -83,13 +88,15 @@ def print_table(rows: list[dict]) -> None:
           + ", ".join(f"{k} within {v} %" for k, v in PCT_TOL.items())
           + f"; fused speed RMS <= {SPEED_RMS_PCT} %")
     print(f"{'drop':24s} {'p rps':>6s} {'truth':>7s} {'C_dyn +- sigma':>19s} {'err':>8s} "
-          f"{'z':>6s} {'C_La %':>7s} {'C_D %':>7s} {'C_ma %':>7s} {'speed %':>8s} "
-          f"{'fit s':>6s}  result")
+          f"{'z':>6s} {'C_La % (z)':>14s} {'C_D % (z)':>14s} {'C_ma % (z)':>14s} "
+          f"{'fall C_D % (z)':>15s} {'speed %':>8s} {'fit s':>6s}  result")
     for r in rows:
         print(f"{r['name']:24s} {r['p_rps']:6.3f} {r['cdyn_true']:+7.3f} "
-              f"{r['cdyn']:+9.4f} +- {r['cdyn_sigma']:.4f} {r['cdyn_err']:+8.4f} "
-              f"{r['cdyn_z']:+6.2f} {r['CLalpha_err_pct']:+7.2f} {r['CD_err_pct']:+7.2f} "
-              f"{r['Cmalpha_err_pct']:+7.2f} {r['speed_rms_pct']:8.4f} {r['fit_s']:6.1f}  "
+              f"{r['cdyn']:+9.5f} +- {r['cdyn_sigma']:.5f} {r['cdyn_err']:+8.4f} "
+              f"{r['cdyn_z']:+6.2f} "
+              + "".join(f"{r[k + '_err_pct']:+7.3f} ({r[k + '_z']:+5.1f})" for k in PCT_TOL)
+              + f" {r.get('cd_fall_err_pct', math.nan):+7.3f} ({r.get('cd_fall_z', math.nan):+5.1f})"
+              f" {r['speed_rms_pct']:8.4f} {r['fit_s']:6.1f}  "
               f"{'pass' if r['pass'] else 'FAIL'}")
         for w in r["warnings"]:
             print(f"    warning: {w}")
