@@ -37,6 +37,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from patching import patched  # benchmarks/, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -99,9 +101,6 @@ STARTERS = ("tracking", "fit (what is left of it)")
 @contextlib.contextmanager
 def _stage_clock(seen: dict):
     """Sum of wall seconds in each of STAGES' functions while inside; restored after."""
-    import importlib
-
-    undo = []
 
     def timed(f, label):
         def g(*a, **kw):
@@ -113,17 +112,8 @@ def _stage_clock(seen: dict):
             return timed(out, label) if label in STARTERS else out
         return g
 
-    for label, (mod, cls, names) in STAGES.items():
-        owner = importlib.import_module(mod)
-        owner = getattr(owner, cls) if cls else owner
-        for n in (names,) if isinstance(names, str) else names:
-            undo.append((owner, n, getattr(owner, n)))
-            setattr(owner, n, timed(getattr(owner, n), label))
-    try:
-        yield seen
-    finally:
-        for owner, n, f in reversed(undo):
-            setattr(owner, n, f)
+    with patched([(k, *v) for k, v in STAGES.items()], timed):
+        yield
 
 
 def _breakdown(seen: dict, total: float) -> list[tuple[str, str, str]]:

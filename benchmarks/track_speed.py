@@ -25,6 +25,8 @@ import statistics
 import time
 from pathlib import Path
 
+from patching import patched  # benchmarks/, beside this script
+
 from annulus.footage.frames import FrameSource
 from annulus.footage.sidecar import read_sidecar
 from annulus.pipeline.executor import local_pool
@@ -64,7 +66,6 @@ def stage_clock():
     time leaves out the stages it calls)."""
     seen = {k: 0.0 for k in STAGES}
     stack = []   # [label, start, seconds in timed callees]
-    undo = []
 
     def timed(f, label):
         def g(*a, **kw):
@@ -79,16 +80,8 @@ def stage_clock():
                     stack[-1][2] += dt
         return g
 
-    for label, (mod, names) in STAGES.items():
-        owner = importlib.import_module(mod)
-        for n in names:
-            undo.append((owner, n, getattr(owner, n)))
-            setattr(owner, n, timed(getattr(owner, n), label))
-    try:
+    with patched([(k, mod, None, names) for k, (mod, names) in STAGES.items()], timed):
         yield seen
-    finally:
-        for owner, n, f in reversed(undo):
-            setattr(owner, n, f)
 
 
 def _decode(clip: Path) -> tuple[float, float]:
