@@ -16,12 +16,16 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba as nb
 import numpy as np
 
 from annulus.track.top.locate import reduce_picture
 
 PATCH = 96
 MIN_STD = 2.0   # DN: a patch flatter than this has nothing to lock on to
+LK_MARGIN = 6   # px: the warm start's comparison leaves this much of each patch's border
+LK_STRIDE = 2   # ... and uses every LK_STRIDE-th row and column of it
+LK_STEP = 1.0   # px: a warm start that moves a patch further than this falls back to the search
 
 
 def reference(image: np.ndarray, picture_columns: tuple[int, int],
@@ -36,7 +40,7 @@ def reference(image: np.ndarray, picture_columns: tuple[int, int],
             for y in ys for x in xs}
     # patches with nothing to lock on to are left out once, here
     pats = {k: p for k, p in pats.items() if p.std() >= MIN_STD}
-    return {"patches": pats, "window": cv2.createHanningWindow((PATCH, PATCH), cv2.CV_32F),
+    return {"patches": pats, "gradients": {k: _gradient(p) for k, p in pats.items()}, "window": cv2.createHanningWindow((PATCH, PATCH), cv2.CV_32F),
             "pp": (float(principal_point[0]), float(principal_point[1])),
             "columns": (int(picture_columns[0]), int(picture_columns[1]))}
 
@@ -48,28 +52,129 @@ def _clear(x0: int, y0: int, avoid) -> bool:
     return True
 
 
-def register(image: np.ndarray, ref: dict, avoid) -> tuple[float, float, float] | None:
+def _gradient(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(d/dx, d/dy, S) of a reference patch: central differences, and S the 4 x 4 sums over
+    the patch's inner part (border LK_MARGIN) of the outer products of (d/dx, d/dy, value, 1),
+    from which `_lk_patch` builds its normal equations without a pass over the pixels."""
+    gy, gx = np.gradient(p.astype(np.float64))
+    inner = (slice(LK_MARGIN, -LK_MARGIN, LK_STRIDE),) * 2
+    B = np.stack([gx[inner].ravel(), gy[inner].ravel(), p[inner].astype(np.float64).ravel(),
+                  np.ones(gx[inner].size)])
+    return np.ascontiguousarray(gx), np.ascontiguousarray(gy), B @ B.T
+
+
+@nb.njit(cache=True, nogil=True)
+def _lk_patch(img, x0, y0, R, gx, gy, S, dx, dy, m, k, iters):
+    """Gauss-Newton refinement of one patch's shift from (dx, dy): the frame at
+    (x0 + i + dx, y0 + j + dy) (bilinear: one set of weights, a patch only translates) against
+    gain * R[j, i] + offset over the patch's inner part (border m, every k-th row and column). The Jacobian is the
+    reference's (gain * gradient, -R, -1), so the normal matrix comes from S and each step
+    is one pass over the pixels. Returns (dx, dy, sigma_px, last step px); sigma NaN when
+    the patch leaves the frame or has too little texture to fix both directions."""
+    P = R.shape[0]
+    H, W = img.shape
+    a, b = 1.0, 0.0
+    sig, step = np.nan, np.nan
+    A = np.empty((4, 4))
+    sc = np.empty(4)
+    v = np.empty(4)
+    n = len(range(m, P - m, k)) ** 2
+    for _ in range(iters):
+        ix, iy = int(np.floor(dx)), int(np.floor(dy))
+        fx, fy = dx - ix, dy - iy
+        if (x0 + m + ix < 0 or y0 + m + iy < 0 or x0 + P - m + ix + 1 >= W
+                or y0 + P - m + iy + 1 >= H):
+            return dx, dy, np.nan, np.nan
+        w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
+        w10, w11 = (1 - fx) * fy, fx * fy
+        s0 = s1 = s2 = s3 = ss = 0.0
+        for j in range(m, P - m, k):
+            yy = y0 + j + iy
+            for i in range(m, P - m, k):
+                xx = x0 + i + ix
+                c = (w00 * img[yy, xx] + w01 * img[yy, xx + 1] + w10 * img[yy + 1, xx]
+                     + w11 * img[yy + 1, xx + 1])
+                rr = R[j, i]
+                r = c - a * rr - b
+                s0 += gx[j, i] * r
+                s1 += gy[j, i] * r
+                s2 += rr * r
+                s3 += r
+                ss += r * r
+        # J = (a gx, a gy, -R, -1): A = D S D, J^T r = D (s0, s1, s2, s3), D = diag(a, a, -1, -1)
+        sc[0], sc[1], sc[2], sc[3] = a, a, -1.0, -1.0
+        for p in range(4):
+            v[p] = -sc[p] * (s0 if p == 0 else s1 if p == 1 else s2 if p == 2 else s3)
+            for q in range(4):
+                A[p, q] = sc[p] * sc[q] * S[p, q]
+        if not np.linalg.det(A) > 0:
+            return dx, dy, np.nan, np.nan
+        Ai = np.linalg.inv(A)
+        d = Ai @ v
+        dx += d[0]
+        dy += d[1]
+        a += d[2]
+        b += d[3]
+        step = np.hypot(d[0], d[1])
+        s2r = ss / max(n - 4.0, 1.0)   # (the residual before this step: an upper bound)
+        sig = np.sqrt(max(Ai[0, 0], Ai[1, 1]) * s2r)
+        if step < 5e-3:
+            break
+    if not (0.7 < a < 1.4):
+        return dx, dy, np.nan, step
+    return dx, dy, sig, step
+
+
+def _search(cur_view: np.ndarray, rp: np.ndarray, ref: dict):
+    """(dx, dy) of one patch by phase correlation, or None: the full search."""
+    if cur_view.dtype == np.float32 and cv2.meanStdDev(cur_view)[1][0, 0] < MIN_STD:
+        return None   # (the cheap test on the frame's own view, before the copy)
+    cur = np.ascontiguousarray(cur_view, dtype=np.float32)
+    if cur_view.dtype != np.float32 and cur.std() < MIN_STD:
+        return None
+    (dx, dy), resp = cv2.phaseCorrelate(rp, cur, ref["window"])
+    if resp < 0.2 or abs(dx) > 6 or abs(dy) > 6:
+        return None
+    return dx, dy
+
+
+def register(image: np.ndarray, ref: dict, avoid, guess=None
+             ) -> tuple[float, float, float] | None:
     """(dx, dy, turn_deg) of this frame's picture against the reference, or None when no
     background patch could be matched. `avoid`: a box (u0, u1, v0, v1) or a list of boxes
-    to keep clear of (the model, the lamp)."""
+    to keep clear of (the model, the lamp).
+
+    `guess`: the previous frame's (dx, dy, turn_deg). The weave moves smoothly (hundredths of
+    a pixel a frame), so each patch's shift is then refined from the guess's by Gauss-Newton
+    (`_lk_patch`, a few hundred microseconds for all patches) instead of searched by phase
+    correlation; a patch whose refinement fails (too little texture, off the frame, moved
+    more than LK_STEP from the guess) is searched as without a guess."""
     if avoid and not isinstance(avoid[0], (tuple, list)):
         avoid = [avoid]
     cx, cy = ref["pp"]
+    grads = ref.get("gradients") if guess is not None else None
+    if grads is not None:
+        img = image if image.dtype in (np.float32, np.float64) else image.astype(np.float32)
+        gdx, gdy, gth = guess[0], guess[1], math.radians(guess[2])
     pts, shifts = [], []
     for (x0, y0), rp in ref["patches"].items():
         if not _clear(x0, y0, avoid or []):
             continue
-        view = image[y0:y0 + PATCH, x0:x0 + PATCH]
-        if view.dtype == np.float32 and cv2.meanStdDev(view)[1][0, 0] < MIN_STD:
-            continue   # (the cheap test on the frame's own view, before the copy)
-        cur = np.ascontiguousarray(view, dtype=np.float32)
-        if view.dtype != np.float32 and cur.std() < MIN_STD:
+        px, py = x0 + PATCH / 2 - cx, y0 + PATCH / 2 - cy
+        found = None
+        if grads is not None:
+            ex, ey = gdx - gth * py, gdy + gth * px
+            gx, gy, S = grads[(x0, y0)]
+            dx, dy, sig, step = _lk_patch(img, x0, y0, rp, gx, gy, S, ex, ey, LK_MARGIN,
+                                          LK_STRIDE, 3)
+            if sig < 0.05 and step < 0.02 and math.hypot(dx - ex, dy - ey) < LK_STEP:
+                found = (dx, dy)
+        if found is None:
+            found = _search(image[y0:y0 + PATCH, x0:x0 + PATCH], rp, ref)
+        if found is None:
             continue
-        (dx, dy), resp = cv2.phaseCorrelate(rp, cur, ref["window"])
-        if resp < 0.2 or abs(dx) > 6 or abs(dy) > 6:
-            continue
-        pts.append((x0 + PATCH / 2 - cx, y0 + PATCH / 2 - cy))
-        shifts.append((dx, dy))
+        pts.append((px, py))
+        shifts.append(found)
     n = len(pts)
     if n == 0:
         return None

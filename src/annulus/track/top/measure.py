@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -135,6 +136,14 @@ def _avoid(lamp_xy, m: FrameMeasurement | None, grow: float = 0.0) -> list:
     return avoid
 
 
+@dataclass(frozen=True)
+class TopPrior:
+    """What a top frame hands the next: its measurement (None when it found no base) and
+    the gate weave measured in it (None when not measured), the next registration's start."""
+    measurement: FrameMeasurement | None
+    weave: tuple[float, float, float] | None
+
+
 def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0, 376.0),
                 lamp_xy=None):
     """(columns, status, prior for the next frame) for one top-camera frame, positions
@@ -143,29 +152,35 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     With a background in the reference (`weave.with_background`) the weave is registered
     first, clear of where the previous frame had the model, and the outer edge is fitted
     against the background carried through it; a frame without a prior is measured once
-    to find the model, then again from that."""
+    to find the model, then again from that. `prior`: the last call's TopPrior (or a
+    FrameMeasurement, or None); its weave starts this frame's registration (`register`'s
+    guess: the gate moves smoothly)."""
+    last, guess = (prior.measurement, prior.weave) if isinstance(prior, TopPrior) else \
+        (prior, None)
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
-        if prior is None:
+        if last is None:
             m = measure_frame(image, picture_columns, None, empty=ref.get("background_small"))
-        near = prior if prior is not None else (m if m.outer is not None else None)
+        near = last if last is not None else (m if m.outer is not None else None)
         if near is not None:
-            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
+            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0), guess)
             if shift is not None:
                 bg = (lambda box: background_roi(ref, shift, box))
                 m = measure_frame(image, picture_columns, near, bg)
     if m is None:
-        m = measure_frame(image, picture_columns, prior)
+        m = measure_frame(image, picture_columns, last)
     cols = measurement_columns(m)
     cols.update(weave_dx_px=math.nan, weave_dy_px=math.nan, weave_deg=math.nan)
     if ref is not None and shift is None and (m.outer is not None or m.inner is not None
                                               or m.has_light):
         # (nothing measured, nothing to carry back: no weave for an empty frame)
-        shift = register(image, ref, _avoid(lamp_xy, m))
+        shift = register(image, ref, _avoid(lamp_xy, m), guess)
     if shift is not None:
         cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
         cols = _unweave_top(cols, shift, principal_point)
-    return cols, m.status, (m if m.outer is not None else None)
+    nxt = m if m.outer is not None else None
+    weave = shift if shift is not None else guess
+    return cols, m.status, (None if nxt is None and weave is None else TopPrior(nxt, weave))
 
 
 def warm_up() -> None:
