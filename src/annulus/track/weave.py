@@ -24,8 +24,10 @@ from annulus.track.top.locate import reduce_picture
 PATCH = 96
 MIN_STD = 2.0   # DN: a patch flatter than this has nothing to lock on to
 LK_MARGIN = 6   # px: the warm start's comparison leaves this much of each patch's border
-LK_STRIDE = 2   # ... and uses every LK_STRIDE-th row and column of it
+LK_EVERY = 4    # ... and one pixel in LK_EVERY of it, on a sheared lattice that has pixels in
+                # every row and column (a thin mesh line along a row is not skipped)
 LK_STEP = 1.0   # px: a warm start that moves a patch further than this falls back to the search
+LK_AGREE = 0.3  # px: ... and a frame whose patches leave the fitted weave by more is searched
 
 
 def reference(image: np.ndarray, picture_columns: tuple[int, int],
@@ -55,19 +57,28 @@ def _clear(x0: int, y0: int, avoid) -> bool:
 def _gradient(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(d/dx, d/dy, S) of a reference patch: central differences, and S the 4 x 4 sums over
     the patch's inner part (border LK_MARGIN) of the outer products of (d/dx, d/dy, value, 1),
-    from which `_lk_patch` builds its normal equations without a pass over the pixels."""
+    from which `_lk_patch` builds its normal equations without a pass over the pixels
+    (over `_lattice`'s pixels)."""
     gy, gx = np.gradient(p.astype(np.float64))
-    inner = (slice(LK_MARGIN, -LK_MARGIN, LK_STRIDE),) * 2
-    B = np.stack([gx[inner].ravel(), gy[inner].ravel(), p[inner].astype(np.float64).ravel(),
-                  np.ones(gx[inner].size)])
+    sel = _lattice(p.shape[0], LK_MARGIN, LK_EVERY)
+    B = np.stack([gx[sel], gy[sel], p[sel].astype(np.float64), np.ones(int(sel.sum()))])
     return np.ascontiguousarray(gx), np.ascontiguousarray(gy), B @ B.T
+
+
+def _lattice(P: int, m: int, k: int) -> np.ndarray:
+    """Mask of the pixels (i, j) of a P x P patch's inner part (border m) with
+    i + (k - 1) j = 0 mod k: one in k, in every row and every column (`_lk_patch`'s)."""
+    j, i = np.mgrid[0:P, 0:P]
+    sel = (i + (k - 1) * j) % k == 0
+    sel[:m], sel[P - m:], sel[:, :m], sel[:, P - m:] = False, False, False, False
+    return sel
 
 
 @nb.njit(cache=True, nogil=True)
 def _lk_patch(img, x0, y0, R, gx, gy, S, dx, dy, m, k, iters):
     """Gauss-Newton refinement of one patch's shift from (dx, dy): the frame at
     (x0 + i + dx, y0 + j + dy) (bilinear: one set of weights, a patch only translates) against
-    gain * R[j, i] + offset over the patch's inner part (border m, every k-th row and column). The Jacobian is the
+    gain * R[j, i] + offset over `_lattice(P, m, k)`. The Jacobian is the
     reference's (gain * gradient, -R, -1), so the normal matrix comes from S and each step
     is one pass over the pixels. Returns (dx, dy, sigma_px, last step px); sigma NaN when
     the patch leaves the frame or has too little texture to fix both directions."""
@@ -78,7 +89,7 @@ def _lk_patch(img, x0, y0, R, gx, gy, S, dx, dy, m, k, iters):
     A = np.empty((4, 4))
     sc = np.empty(4)
     v = np.empty(4)
-    n = len(range(m, P - m, k)) ** 2
+    n = S[3, 3]   # the number of pixels compared
     for _ in range(iters):
         ix, iy = int(np.floor(dx)), int(np.floor(dy))
         fx, fy = dx - ix, dy - iy
@@ -88,9 +99,9 @@ def _lk_patch(img, x0, y0, R, gx, gy, S, dx, dy, m, k, iters):
         w00, w01 = (1 - fx) * (1 - fy), fx * (1 - fy)
         w10, w11 = (1 - fx) * fy, fx * fy
         s0 = s1 = s2 = s3 = ss = 0.0
-        for j in range(m, P - m, k):
+        for j in range(m, P - m):
             yy = y0 + j + iy
-            for i in range(m, P - m, k):
+            for i in range(m + (-(k - 1) * j - m) % k, P - m, k):
                 xx = x0 + i + ix
                 c = (w00 * img[yy, xx] + w01 * img[yy, xx + 1] + w10 * img[yy + 1, xx]
                      + w11 * img[yy + 1, xx + 1])
@@ -148,7 +159,9 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None
     a pixel a frame), so each patch's shift is then refined from the guess's by Gauss-Newton
     (`_lk_patch`, a few hundred microseconds for all patches) instead of searched by phase
     correlation; a patch whose refinement fails (too little texture, off the frame, moved
-    more than LK_STEP from the guess) is searched as without a guess."""
+    more than LK_STEP from the guess) is searched as without a guess, and so is the whole
+    frame when a refined patch's shift leaves the fitted weave by more than LK_AGREE (a stale
+    guess)."""
     if avoid and not isinstance(avoid[0], (tuple, list)):
         avoid = [avoid]
     cx, cy = ref["pp"]
@@ -156,7 +169,7 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None
     if grads is not None:
         img = image if image.dtype in (np.float32, np.float64) else image.astype(np.float32)
         gdx, gdy, gth = guess[0], guess[1], math.radians(guess[2])
-    pts, shifts = [], []
+    pts, shifts, warm = [], [], []
     for (x0, y0), rp in ref["patches"].items():
         if not _clear(x0, y0, avoid or []):
             continue
@@ -166,12 +179,14 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None
             ex, ey = gdx - gth * py, gdy + gth * px
             gx, gy, S = grads[(x0, y0)]
             dx, dy, sig, step = _lk_patch(img, x0, y0, rp, gx, gy, S, ex, ey, LK_MARGIN,
-                                          LK_STRIDE, 3)
+                                          LK_EVERY, 3)
             if sig < 0.05 and step < 0.02 and math.hypot(dx - ex, dy - ey) < LK_STEP:
                 found = (dx, dy)
+        warm.append(found is not None)
         if found is None:
             found = _search(image[y0:y0 + PATCH, x0:x0 + PATCH], rp, ref)
         if found is None:
+            warm.pop()
             continue
         pts.append((px, py))
         shifts.append(found)
@@ -187,6 +202,10 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None
     A[0::2, 0], A[1::2, 1] = 1.0, 1.0
     A[0::2, 2], A[1::2, 2] = -P[:, 1], P[:, 0]
     sol, *_ = np.linalg.lstsq(A, S.reshape(-1), rcond=None)
+    off = np.hypot(*(A @ sol - S.reshape(-1)).reshape(-1, 2).T)
+    if grads is not None and off[np.array(warm)].max(initial=0.0) > LK_AGREE:
+        # the patches disagree: a stale guess let some settle in a wrong dip; search them all
+        return register(image, ref, avoid, None)
     return float(sol[0]), float(sol[1]), float(math.degrees(sol[2]))
 
 

@@ -178,9 +178,9 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     if shift is not None:
         cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
         cols = _unweave_top(cols, shift, principal_point)
+    # (only this frame's own weave starts the next registration: older ones may be stale)
     nxt = m if m.outer is not None else None
-    weave = shift if shift is not None else guess
-    return cols, m.status, (None if nxt is None and weave is None else TopPrior(nxt, weave))
+    return cols, m.status, (None if nxt is None and shift is None else TopPrior(nxt, shift))
 
 
 def warm_up() -> None:
