@@ -228,6 +228,7 @@ def _cut(e: Ellipse, window) -> bool:
             or e.cy + ry > y1 - 2)
 
 
+INNER_ONE_PASS_B = 20.0  # px: an inner edge (guessed from the fitted outer one) this big: one pass
 MIN_ARC_FULL = 0.5      # fraction of an edge's parameter circle a free fit must use
 MIN_ARC_PARTIAL = 0.3   # ... when the base is cut by the picture edge
 MIN_ARC_SHAPED = 0.12   # ... when shape and angle come from the other edge or the prior
@@ -293,7 +294,7 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
         guess_in = fo.rejected.scaled(INNER_RATIO)
     else:
         guess_in = inner0 if inner0 is not None else outer0.scaled(INNER_RATIO)
-    fi = inner_fit(guess_in, min_arc=min_arc, passes=1 if fo and guess_in.b > 40 else 2)
+    fi = inner_fit(guess_in, min_arc=min_arc, passes=1 if fo and guess_in.b > INNER_ONE_PASS_B else 2)
     if partial:
         fixed = (True, True, True, False, False)
         if not fo:
