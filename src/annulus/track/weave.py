@@ -4,9 +4,12 @@ by tenths of a pixel and tilts the measured flight path by tenths of a degree, s
 measured and taken out.
 
 The background (floor and net for the top cameras, the wall for the side ones) is fixed in the
-building, so each frame is registered against the clip's first frame by phase correlation of
-background patches clear of the model and the release lamp; a translation and a small turn
-about the principal point are fitted to the patch shifts. Measured positions are then carried
+building, so each frame is registered against the clip's first frame on background patches
+clear of the model and the release lamp; a translation and a small turn about the principal
+point are fitted to the patch shifts. A patch's shift is found by phase correlation, or, given
+the previous frame's weave (the gate moves hundredths of a pixel a frame), refined from it by
+Gauss-Newton with a gain and an offset (`_lk_patch`): a third of the CPU, and on drop 16's
+renders about 0.006 px RMS per axis against the correlation's 0.025-0.05. Measured positions are then carried
 back to the first frame's picture (a constant offset of at most the first frame's weave
 remains, far below what matters for the camera's pose).
 """
