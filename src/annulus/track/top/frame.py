@@ -286,7 +286,7 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
 
     # one band pass suffices from a close guess; small ellipses are cheap, keep two there
     fo = outer_fit(outer0, min_arc=min_arc,
-                   passes=1 if close and not partial and outer0.b > 40 else 2)
+                   passes=1 if close and not partial and outer0.b > 20 else 2)
     if fo:
         blur = fo.edge_width_px
         guess_in = fo.ellipse.scaled(INNER_RATIO)
