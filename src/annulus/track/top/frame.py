@@ -284,7 +284,7 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
         return fit_edge(img, guess, "inner", half_width=hw, dark_width=wd, window=window,
                         dn_scale=dn_scale, exclude=excl, **kw)
 
-    # one band pass suffices from a close guess; small ellipses are cheap, keep two there
+    # one band pass suffices from a close guess; ellipses under 20 px are cheap, keep two
     fo = outer_fit(outer0, min_arc=min_arc,
                    passes=1 if close and not partial and outer0.b > 20 else 2)
     if fo:
