@@ -65,7 +65,8 @@ def _gradient(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     gy, gx = np.gradient(p.astype(np.float64))
     sel = _lattice(p.shape[0], LK_MARGIN, LK_EVERY)
     B = np.stack([gx[sel], gy[sel], p[sel].astype(np.float64), np.ones(int(sel.sum()))])
-    return np.ascontiguousarray(gx), np.ascontiguousarray(gy), B @ B.T
+    # (float32: the reference travels to every reader task with the job)
+    return gx.astype(np.float32), gy.astype(np.float32), B @ B.T
 
 
 def _lattice(P: int, m: int, k: int) -> np.ndarray:
