@@ -228,6 +228,7 @@ def _cut(e: Ellipse, window) -> bool:
             or e.cy + ry > y1 - 2)
 
 
+INNER_ONE_PASS_B = 20.0  # px: an inner edge (guessed from the fitted outer one) this big: one pass
 MIN_ARC_FULL = 0.5      # fraction of an edge's parameter circle a free fit must use
 MIN_ARC_PARTIAL = 0.3   # ... when the base is cut by the picture edge
 MIN_ARC_SHAPED = 0.12   # ... when shape and angle come from the other edge or the prior
@@ -283,9 +284,9 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
         return fit_edge(img, guess, "inner", half_width=hw, dark_width=wd, window=window,
                         dn_scale=dn_scale, exclude=excl, **kw)
 
-    # one band pass suffices from a close guess; small ellipses are cheap, keep two there
+    # one band pass suffices from a close guess; ellipses under 20 px are cheap, keep two
     fo = outer_fit(outer0, min_arc=min_arc,
-                   passes=1 if close and not partial and outer0.b > 40 else 2)
+                   passes=1 if close and not partial and outer0.b > 20 else 2)
     if fo:
         blur = fo.edge_width_px
         guess_in = fo.ellipse.scaled(INNER_RATIO)
@@ -293,7 +294,7 @@ def _fit_base(img, outer0: Ellipse, inner0: Ellipse | None, window, dn_scale, pa
         guess_in = fo.rejected.scaled(INNER_RATIO)
     else:
         guess_in = inner0 if inner0 is not None else outer0.scaled(INNER_RATIO)
-    fi = inner_fit(guess_in, min_arc=min_arc, passes=1 if fo and guess_in.b > 40 else 2)
+    fi = inner_fit(guess_in, min_arc=min_arc, passes=1 if fo and guess_in.b > INNER_ONE_PASS_B else 2)
     if partial:
         fixed = (True, True, True, False, False)
         if not fo:
