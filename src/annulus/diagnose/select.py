@@ -38,7 +38,7 @@ import numpy as np
 
 from annulus.diagnose import channels, residuals
 from annulus.diagnose.aero import with_aero
-from annulus.diagnose.channels import ChannelFit, delta_bic
+from annulus.diagnose.channels import ChannelFit
 from annulus.diagnose.extensions import EXTENSIONS, combine, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
 from annulus.diagnose.starts import F_RANGE_HZ, forcing_start, nutation_start
@@ -48,6 +48,7 @@ from annulus.diagnose.xifit import (
     XiFit,
     clalpha_prior,
     fit_xi,
+    gain,
     k1_at,
     predict_late,
     sim_of,
@@ -304,7 +305,7 @@ def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], 
         if name == "periodic_forcing" and not F_RANGE_HZ[0] <= f.theta["force_hz"] \
                 <= F_RANGE_HZ[1]:
             continue    # a forcing gone to zero frequency is a steady tilt, not a forcing
-        dbx = delta_bic(ref.chi2, f.chi2, ref.n, tau, _k_xi(name, f)) if f else 0.0
+        dbx = gain(ref, f, _k_xi(name, f), tau) if f else 0.0
         total = dbx + (s.delta_bic if s is not None else 0.0)
         sp = sim_of(inp, f.theta, f.ext, t_end) if f else None
         size = effect_size(name, f.theta if f else {}, sp, s.size if s else {})
@@ -330,8 +331,7 @@ def _nutation(inp: DiagnosisInput, with_cone: XiFit, without: XiFit) -> Candidat
     k1 = k1_at(inp, with_cone.theta, with_cone.ext)
     if k1 < K1_MIN_DEG:
         return None
-    tau = min(with_cone, without, key=lambda f: f.chi2).tau
-    dbx = delta_bic(without.chi2, with_cone.chi2, without.n, tau, len(RELEASE))
+    dbx = gain(without, with_cone, len(RELEASE))
     size = effect_size("nutation", with_cone.theta, None, {"K1_deg_at_2s": k1})
     return Candidate("nutation", dbx, dbx, with_cone, None, size)
 
@@ -347,9 +347,7 @@ def _release(inp: DiagnosisInput, fit: XiFit, b0: XiFit) -> dict:
     return {"tilt_deg": a, "tilt_az_deg": f, "coning_deg": c, "coning_az_deg": az,
             "transverse_rate_rad_s": rate,
             "K1_deg_at_2s": k1_at(inp, fit.theta, fit.ext),
-            "coning_delta_bic": delta_bic(b0.chi2, fit.chi2, b0.n,
-                                          min(fit, b0, key=lambda x: x.chi2).tau,
-                                          len(RELEASE))}
+            "coning_delta_bic": gain(b0, fit, len(RELEASE))}
 
 
 def _separable(chosen: Candidate, cands: list[Candidate]) -> tuple[str, ...]:
@@ -400,7 +398,7 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     inp, aero_note = with_aero(inp)
     d = inp.data
     notes: list[str] = [aero_note]
-    b0, base = _baseline(inp, pool)
+    inp, b0, base = _baseline(inp, pool)
     nut_fit = _submit(pool, _nutation_fit, inp, base)
     # the motion's candidates first, the costliest first (as measured on drop 16), so the
     # pool works while the side channels are fitted here and no long fit comes last
@@ -490,21 +488,32 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                f"fitted 6-DOF run on at terminal speed settles at "
                f"{lc['amplitude_deg_6dof']:.1f} deg).")
     return Diagnosis(first, shown, ext_c, tuple(cands), floor, held, res, ev, inp,
-                     named, tuple(steps), tuple(second), rel, lc, tuple(notes), dict(inp.aero))
+                     named, tuple(steps), tuple(second), rel, lc, tuple(notes), _aero(inp, base))
 
 
-def _baseline(inp: DiagnosisInput, pool=None) -> tuple[XiFit, XiFit]:
+def _aero(inp: DiagnosisInput, base: XiFit) -> dict:
+    """C_D as held and C_Lα as the baseline measured it (with the path) or its prior."""
+    aero = dict(inp.aero)
+    aero["CLalpha"] = (base.theta["CLalpha"], base.sigma.get("CLalpha", math.nan)) \
+        if base.n_path else clalpha_prior(inp)
+    return aero
+
+
+def _baseline(inp: DiagnosisInput, pool=None) -> tuple[DiagnosisInput, XiFit, XiFit]:
     """The release without coning (the paper's) and the baseline, the release coning (within
-    a release's bound) fitted with the tilt from none and from the two modes' superposition."""
+    a release's bound) fitted with the tilt from none and from the two modes' superposition;
+    first `inp` with the path's weight the first fit found (every later fit starts there)."""
     th0 = start_values(inp.data, clalpha_prior(inp)[0], nutation=False)
     th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
     b0 = fit_xi(inp, th0, NONE, hold=RELEASE)
+    if b0.n_path:
+        inp = replace(inp, data=replace(inp.data, path_weight=b0.path_weight))
     tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
              _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
     fits = [f() for f in tries]
     # a wrong minimum (C_malpha astray) only where no start finds a right one
     fits = [f for f in fits if _plausible(inp, f)] or fits
-    return b0, min(fits, key=lambda f: f.chi2)
+    return inp, b0, min(fits, key=lambda f: f.chi2)
 
 
 def _without_light(inp: DiagnosisInput, line: dict[str, float]) -> DiagnosisInput:
@@ -542,7 +551,7 @@ def _second_round(inp, c1: Candidate, base: XiFit, cands: list[Candidate], side:
         # trim's or a mass tilt's line is left to them: the rest is weighed on that drop
         line = _line_of(side)
         inp2 = _without_light(inp, line)
-        m1 = _baseline(inp2, pool)[1]
+        inp2, _, m1 = _baseline(inp2, pool)
         return _on_top(inp2, None, m1, side, pool, ("light_offset",)), m1, inp2, line
     return _on_top(inp, c1.effect, c1.fit, side, pool, (c1.effect,)), c1.fit, inp, None
 

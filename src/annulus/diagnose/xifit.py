@@ -7,8 +7,14 @@ release leaves a small transverse rate, WORLD.md) plus an extension's (`extensio
 body-fixed line's parameters enter linearly, so their Jacobian columns are exact and cost no
 simulation.
 
-C_D and C_Lα's prior are the ones the data support (`DiagnosisInput.aero`, from the match
-fit's swerve and fall; the table's where the drop has neither). The release coning is
+Where the drop has the c.g.'s path, every fit matches it too (`match.forward.path_residuals`:
+the swerve, the lift turning with the precession), so that each model, extended or not,
+measures its own C_Lα, under the table's weak prior (15% of nominal, half WORLD.md's range).
+Each channel's noise is profiled out on its own, in the covariance and in `gain` (the ΔBIC of
+one fit over another); the path's weight in the objective is set, as in the match fit, from
+the fit's own residuals (the two channels' s² τ). C_D is held at the one the data support
+(`DiagnosisInput.aero`: the fall's). Without a path C_Lα keeps the table's prior (or a
+measured one in `aero`). The release coning is
 bounded by what a release leaves (`RELEASE_RATE_MAX`, through a tanh map of its magnitude),
 except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
 
@@ -26,24 +32,40 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import least_squares
 
+from annulus.diagnose.channels import delta_bic
 from annulus.diagnose.extensions import NEUTRAL, Extension
 from annulus.diagnose.inputs import DiagnosisInput
-from annulus.match.forward import STEPS, residuals, sim_params, simulate_xi
+from annulus.match.fit import balanced_path_weight
+from annulus.match.forward import (
+    STEPS,
+    DropData,
+    path_residuals,
+    residuals,
+    sim_params,
+    simulate_obs,
+    simulate_xi,
+)
 from annulus.match.problem import SCALE
-from annulus.match.uncertainty import ar_time, integrated_time, safe_inverse
+from annulus.match.uncertainty import safe_inverse, scaled_information
 from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg
 
 DT_S = 5.0e-3
 RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
 CLALPHA_SIGMA = 0.1   # the table's C_Lα prior without a measurement (as match.fit's, rounded)
+CLALPHA_PRIOR_REL = 0.15   # with the swerve in the fit: half WORLD.md's range (as match.fit's)
+REWEIGH = 0.25   # the path's weight is re-solved for when its s² τ balance moves it by more
 U_STEP = 0.01             # the Jacobian's step in the bounded coning's internal u
 START_MAX = 0.5           # the bounded coning's start, at most this fraction of the bound
 
 
-def clalpha_prior(inp: DiagnosisInput) -> tuple[float, float]:
-    """C_Lα's Gaussian prior (mean, sigma): the measured one, else the table's."""
-    return inp.aero.get("CLalpha", (inp.model.CLalpha, CLALPHA_SIGMA))
+def clalpha_prior(inp: DiagnosisInput, path: bool | None = None) -> tuple[float, float]:
+    """C_Lα's Gaussian prior (mean, sigma): with the path in the fit (`path`, default: the
+    drop has one) the table's, weak; else a measured one in `aero`, else the table's."""
+    nominal = inp.model.CLalpha
+    if inp.data.has_path if path is None else path:
+        return nominal, CLALPHA_PRIOR_REL * abs(nominal)
+    return inp.aero.get("CLalpha", (nominal, CLALPHA_SIGMA))
 
 
 @dataclass(frozen=True)
@@ -62,6 +84,14 @@ class XiFit:
     cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
     cov: np.ndarray | None = None   # covariance of `free`, in that order
     release_bound: bool = True      # the coning held within a release's (False: nutation's)
+    chi2_path: float = 0.0          # the path's part of `chi2` (weighted)
+    n_path: int = 0                 # its residual components (2 per sample; 0: no path)
+    tau_path: float = 1.0           # their correlation time (whitened: about 1)
+    path_weight: float = 1.0
+
+    @property
+    def chi2_xi(self) -> float:
+        return self.chi2 - self.chi2_path
 
     @property
     def cdyn(self) -> tuple[float, float]:
@@ -80,6 +110,12 @@ def _line_basis(inp: DiagnosisInput, sel: np.ndarray) -> np.ndarray:
     return g if inp.light_share is None else g * inp.light_share[sel]
 
 
+def _with_line(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, sel, xi):
+    if ext.line:
+        xi = xi + complex(theta["line_x_deg"], theta["line_y_deg"]) * _line_basis(inp, sel)
+    return xi
+
+
 def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
              sel: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
     """Modelled ξ (deg) at the data's samples `sel` (or at times `t`, without a line)."""
@@ -87,10 +123,28 @@ def model_xi(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
         return simulate_xi(sim_of(inp, theta, ext, float(t[-1])), t)
     sel = np.arange(inp.data.n) if sel is None else sel
     ts = inp.data.t_s[sel]
-    xi = simulate_xi(sim_of(inp, theta, ext, float(ts[-1])), ts)
-    if ext.line:
-        xi = xi + complex(theta["line_x_deg"], theta["line_y_deg"]) * _line_basis(inp, sel)
-    return xi
+    return _with_line(inp, theta, ext, sel, simulate_xi(sim_of(inp, theta, ext,
+                                                                float(ts[-1])), ts))
+
+
+def model_obs(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
+              sel: np.ndarray, cg_t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Modelled ξ (deg) at samples `sel` and the c.g.'s lateral path (ft) at `cg_t_s`."""
+    ts = inp.data.t_s[sel]
+    sp = sim_of(inp, theta, ext, float(max(ts.max(), cg_t_s[-1])))
+    xi, cg = simulate_obs(sp, ts, cg_t_s)
+    return _with_line(inp, theta, ext, sel, xi), cg
+
+
+def path_within(data: DropData, t_s: np.ndarray) -> DropData:
+    """`data` with its path cut to the span of the samples `t_s` (none left under 20)."""
+    if not data.has_path:
+        return data
+    m = (data.cg_t_s >= t_s.min()) & (data.cg_t_s <= t_s.max())
+    if m.sum() < 20:
+        return replace(data, cg_t_s=None, cg_xy_ft=None, cg_sigma_ft=None)
+    return replace(data, cg_t_s=data.cg_t_s[m], cg_xy_ft=data.cg_xy_ft[m],
+                   cg_sigma_ft=data.cg_sigma_ft[m])
 
 
 class _Problem:
@@ -98,13 +152,15 @@ class _Problem:
     `cone_max` the release coning enters x as u, cone = cone_max tanh(|u|) u/|u|: smooth,
     and never beyond the bound."""
 
-    def __init__(self, inp, theta, free, ext, sel, prior, cone_max=None):
+    def __init__(self, inp, theta, free, ext, sel, prior, cone_max=None, sub=None):
         self.inp, self.theta, self.free, self.ext, self.sel = inp, dict(theta), list(free), \
             ext, sel
         self.prior = prior
         self.cone_max = cone_max if "cone_x_deg" in self.free else None
-        self.sub = replace(inp.data, t_s=inp.data.t_s[sel], xi_deg=inp.data.xi_deg[sel],
-                           sigma_deg=inp.data.sigma_deg[sel])
+        d = inp.data
+        self.sub = sub if sub is not None else path_within(
+            replace(d, t_s=d.t_s[sel], xi_deg=d.xi_deg[sel], sigma_deg=d.sigma_deg[sel]),
+            d.t_s[sel])
         self._key, self._r = None, None
 
     def _cone_ix(self):
@@ -139,7 +195,10 @@ class _Problem:
         return self._r
 
     def _residuals(self, th):
-        return residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
+        if not self.sub.has_path:
+            return residuals(self.sub, model_xi(self.inp, th, self.ext, self.sel))
+        xi, cg = model_obs(self.inp, th, self.ext, self.sel, self.sub.cg_t_s)
+        return np.concatenate([residuals(self.sub, xi), path_residuals(self.sub, cg)])
 
     def fun(self, x):
         r = self.data_r(x)
@@ -156,7 +215,8 @@ class _Problem:
         for j, k in enumerate(self.free):
             if k in ("line_x_deg", "line_y_deg"):
                 g = _line_basis(self.inp, self.sel) * (1 if k == "line_x_deg" else 1j)
-                J[:, j] = -np.concatenate([g.real / sig, g.imag / sig])
+                J[:, j] = -np.concatenate([g.real / sig, g.imag / sig,
+                                           np.zeros(len(r0) - 2 * len(sig))])
                 continue
             if self.cone_max is not None and k in RELEASE:
                 h = U_STEP
@@ -186,24 +246,38 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     if "CD" in inp.aero:   # held at the measured one
         theta["CD"] = inp.aero["CD"][0]
     free = [k for k in BASE + ext.names if k not in hold]
-    prior = clalpha_prior(inp)
     cmax = release_cone_deg(inp.model, inp.data.p_rps, RELEASE_RATE_MAX) \
         if release_bound else None
-    prob = _Problem(inp, theta, free, ext, sel, prior, cmax)
+    prob = _Problem(inp, theta, free, ext, sel, None, cmax)
+    prob.prior = prior = clalpha_prior(inp, prob.sub.has_path)
     scale = np.array([1.0 if prob.cone_max is not None and k in RELEASE
                       else SCALE.get(k) or ext.scales[k] for k in free])
-    sol = least_squares(prob.fun, prob.pack(theta), jac=prob.jac,
-                        method="lm", x_scale=scale, ftol=1e-7, xtol=1e-7, gtol=1e-10,
-                        max_nfev=max_nfev)
+
+    def solve(prob, x0):
+        return least_squares(prob.fun, x0, jac=prob.jac, method="lm", x_scale=scale,
+                             ftol=1e-7, xtol=1e-7, gtol=1e-10, max_nfev=max_nfev)
+
+    sol = solve(prob, prob.pack(theta))
+    nx = 2 * len(sel)
+    if prob.sub.has_path:
+        # each channel by its own noise: the path weighed to the yaw's s² τ at this fit's
+        # solution, and solved again from there where that moves its weight
+        w0 = prob.sub.path_weight
+        w = balanced_path_weight(prob.sub, prob.data_r(sol.x), len(free))
+        if abs(w / w0 - 1.0) > REWEIGH:
+            prob = _Problem(inp, prob.unpack(sol.x), free, ext, sel, prior, cmax,
+                            replace(prob.sub, path_weight=w))
+            sol = solve(prob, prob.pack(prob.theta))
     th = prob.unpack(sol.x)
     r = prob.data_r(sol.x)
     J = prob.jac(sol.x)[: len(r)]
-    n = len(r)
-    s2 = float(r @ r) / max(n - len(free), 1)
-    half = n // 2
-    tau = max(integrated_time(np.stack([r[:half], r[half:]])),
-              ar_time(np.stack([r[:half], r[half:]])))
-    info = J.T @ J / (s2 * tau)
+    n = nx
+    info, s2, tau = scaled_information(J[:nx], r[:nx], len(free))
+    chi2_p, tau_p = 0.0, 1.0
+    if len(r) > nx:
+        info_p, _, tau_p = scaled_information(J[nx:], r[nx:], len(free))
+        info = info + info_p
+        chi2_p = float(r[nx:] @ r[nx:])
     if "CLalpha" in free:
         info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
     cov = safe_inverse(info)
@@ -222,10 +296,26 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         cond = (th["Cdyn"] + slope * (prior[0] - th["CLalpha"]),
                 float(math.sqrt(max(cc[keep.index(ic), keep.index(ic)], 0.0))))
     sig = prob.sub.sigma_deg
-    resid = (r[:half] + 1j * r[half:]) * sig
+    half = nx // 2
+    resid = (r[:half] + 1j * r[half:nx]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
     return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid, cond, cov, release_bound)
+                 bool(sol.success), resid, cond, cov, release_bound, chi2_p, len(r) - nx,
+                 tau_p, prob.sub.path_weight)
+
+
+def gain(ref: XiFit, fit: XiFit, dk: int, tau: float | None = None) -> float:
+    """ΔBIC of `fit` over `ref` (k = `dk` more parameters): the complex yaw's (correlation
+    time `tau`, default the better fit's) plus the path's, each channel with its own noise
+    level profiled out, so that neither's weight in the objective counts."""
+    if tau is None:
+        tau = min(ref, fit, key=lambda f: f.chi2).tau
+    g = delta_bic(ref.chi2_xi, fit.chi2_xi, ref.n, tau, dk)
+    if ref.n_path and fit.n_path == ref.n_path:
+        g += delta_bic(ref.chi2_path / ref.path_weight ** 2,
+                       fit.chi2_path / fit.path_weight ** 2, ref.n_path,
+                       max(ref.tau_path, fit.tau_path), 0)
+    return g
 
 
 def k1_at(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_s: float = 2.0

@@ -252,7 +252,7 @@ def fit_drop(track: pd.DataFrame | DropData, model: str | Model | None = None,
     if data.has_path:
         # each channel by its own noise and correlation time: the path's residuals scaled to
         # the yaw's s² τ, then solved again from there
-        w = _path_weight(data, prob.data_residuals(sol.x), len(free))
+        w = balanced_path_weight(data, prob.data_residuals(sol.x), len(free))
         data = replace(data, path_weight=w)
         prob = Problem(data, prob.unpack(sol.x), free, priors)
         sol = prob.solve(max_nfev)
@@ -271,7 +271,7 @@ def fit_drop(track: pd.DataFrame | DropData, model: str | Model | None = None,
     return res
 
 
-def _path_weight(data: DropData, r: np.ndarray, n_par: int) -> float:
+def balanced_path_weight(data: DropData, r: np.ndarray, n_par: int) -> float:
     """The factor on the path's residuals that gives them the complex yaw's s² τ."""
     n_xi = 2 * data.n
     _, s2x, tx = scaled_information(np.zeros((n_xi, 0)), r[:n_xi], n_par)

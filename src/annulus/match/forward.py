@@ -213,14 +213,21 @@ def predict_obs(data: DropData, theta: dict[str, float]
     if not data.has_path:
         return predict(data, theta), None
     t_end = max(data.t_s[-1], data.cg_t_s[-1])
-    sp = sim_params(data.model, data.p_rps, theta, t_end)
+    return simulate_obs(sim_params(data.model, data.p_rps, theta, t_end), data.t_s,
+                        data.cg_t_s)
+
+
+def simulate_obs(sp: SimParams, t_s: np.ndarray, cg_t_s: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """`simulate_xi` at `t_s` and the c.g.'s lateral position (m, 2) ft in B at `cg_t_s`,
+    from one run (NaN where it failed)."""
     try:
         traj = simulate(sp, stop_at_net=False)
     except (ZeroDivisionError, FloatingPointError, ValueError):
-        return (np.full(data.n, np.nan + 0j), np.full((len(data.cg_t_s), 2), np.nan))
-    _, v, R, _ = traj.states_at(data.t_s)
+        return np.full(len(t_s), np.nan + 0j), np.full((len(cg_t_s), 2), np.nan)
+    _, v, R, _ = traj.states_at(t_s)
     alpha, phase = attitude_angles(R, v)
-    r = traj.states_at(data.cg_t_s)[0]
+    r = traj.states_at(cg_t_s)[0]
     return np.degrees(alpha) * np.exp(1j * phase), r[:, :2]
 
 
