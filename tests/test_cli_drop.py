@@ -201,7 +201,8 @@ def test_fits_on_the_pool_are_those_of_one_process(first_run, short_drop, tmp_pa
         fd = st.fuse(m, drop.start_tracks(m, st)())()
         data = drop_data(fd, m.model, m.density_slug_ft3)   # as annulus-drop makes it
         fitted = st.fit(data, profile=True)
-        diag = drop.diagnosis(st, fd, m.model, drop.speed_fps(fd.table, m.model))
+        diag = drop.diagnosis(st, fd, m.model, drop.speed_fps(fd.table, m.model),
+                              m.density_slug_ft3)
         fit = fitted()
         assert [h[0] for h in st.cache.hits] == ["track", "track"]
         assert {mi[0] for mi in st.cache.misses} == {"fuse", "fit", "diagnose"}

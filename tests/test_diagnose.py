@@ -174,15 +174,18 @@ def test_clean_drop_with_release_rate_is_none(k, off_table):
 
 
 @pytest.mark.slow
-def test_misled_match_fit_leaves_the_table_aero():
-    # an air current bends the path: the match fit's C_Lalpha is not the body's, so the
-    # diagnosis keeps the table's C_Lalpha and takes C_D from the fall
-    from annulus.diagnose.aero import measured_aero
-
-    inp, truth = _drop(("air_current",), 1)
-    aero, note = measured_aero(inp)
-    assert "CLalpha" not in aero and "table" in note
-    assert abs(aero["CD"][0] / truth["aero"]["CD"] - 1) < 0.02
+def test_air_current_model_measures_its_own_aero():
+    # an air current bends the c.g.'s path: a baseline would take a wrong C_Lalpha from it,
+    # the extended model (the wind in the simulation) measures the body's from the swerve
+    inp, truth = _drop(("air_current",), 1, off_table=True)
+    d = diagnose(inp)
+    assert d.named_causes == ("air_current",), d.evidence
+    j = json.loads(json.dumps(d.to_json()))
+    e = j["extended"]
+    assert abs(j["baseline"]["aero"]["CD"]["mean"] / truth["aero"]["CD"] - 1) < 0.01
+    assert abs(e["C_Lalpha"] / truth["aero"]["CLalpha"] - 1) < 0.05, e
+    assert abs(e["C_Lalpha"] - truth["aero"]["CLalpha"]) < 3 * e["C_Lalpha_sigma"], e
+    assert abs(e["C_dyn"] - truth["Cdyn"]) < max(0.01, 2.5 * e["C_dyn_sigma"]), e
 
 
 @pytest.mark.slow

@@ -8,8 +8,9 @@
   axis adds a body-fixed vector to the light's estimate only.
 - ``cameras``: each top camera's tilt offset against the others' median, from fusion's
   consensus (`fuse.consensus`): offset, sigma, significance, excluded.
-- ``aero``: the aerodynamic coefficients the data support, {name: (mean, sigma)} for C_D and
-  C_Lα (`aero.measured_aero`, from the c.g.'s swerve and the fall); empty: the table's.
+- ``aero``: the aerodynamic coefficients the fits hold, {name: (mean, sigma)}: C_D from the
+  fall (`aero.measured_aero`); empty: the table's. C_Lα is measured by every fit from the
+  c.g.'s swerve where the drop has a path (`xifit.clalpha_prior`).
 """
 
 from __future__ import annotations
