@@ -511,7 +511,7 @@ def _baseline(inp: DiagnosisInput, pool=None) -> tuple[DiagnosisInput, XiFit, Xi
     th0.update(cone_x_deg=0.0, cone_y_deg=0.0)
     b0 = fit_xi(inp, th0, NONE, hold=RELEASE)
     if b0.n_path:
-        inp = replace(inp, data=replace(inp.data, path_weight=b0.path_weight))
+        inp = replace(inp, data=replace(inp.data, path_weight=b0.solved_weight))
     tries = [_submit(pool, fit_xi, inp, b0.theta, NONE),
              _submit(pool, fit_xi, inp, nutation_start(inp, b0.theta), NONE)]
     fits = [f() for f in tries]

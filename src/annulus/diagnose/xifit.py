@@ -84,10 +84,11 @@ class XiFit:
     cdyn_given_clalpha: tuple[float, float] = (math.nan, math.nan)
     cov: np.ndarray | None = None   # covariance of `free`, in that order
     release_bound: bool = True      # the coning held within a release's (False: nutation's)
-    chi2_path: float = 0.0          # the path's part of `chi2` (weighted)
+    chi2_path: float = 0.0          # the path's part of `chi2`, at `path_weight`
     n_path: int = 0                 # its residual components (2 per sample; 0: no path)
     tau_path: float = 1.0           # their correlation time (whitened: about 1)
-    path_weight: float = 1.0
+    path_weight: float = 1.0        # the drop's common weight of the path (`DropData`)
+    solved_weight: float = 1.0      # the path's weight this fit was solved with (s² τ balance)
 
     @property
     def chi2_xi(self) -> float:
@@ -273,11 +274,13 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     J = prob.jac(sol.x)[: len(r)]
     n = nx
     info, s2, tau = scaled_information(J[:nx], r[:nx], len(free))
-    chi2_p, tau_p = 0.0, 1.0
+    chi2_p, tau_p, w0 = 0.0, 1.0, 1.0
     if len(r) > nx:
         info_p, _, tau_p = scaled_information(J[nx:], r[nx:], len(free))
         info = info + info_p
-        chi2_p = float(r[nx:] @ r[nx:])
+        # at the drop's common weight, so that the chi-squares of its fits compare
+        w0 = inp.data.path_weight
+        chi2_p = float(r[nx:] @ r[nx:]) * (w0 / prob.sub.path_weight) ** 2
     if "CLalpha" in free:
         info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
     cov = safe_inverse(info)
@@ -299,9 +302,9 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     half = nx // 2
     resid = (r[:half] + 1j * r[half:nx]) * sig
     rms = float(np.sqrt(np.mean(np.concatenate([resid.real, resid.imag]) ** 2)))
-    return XiFit(ext, th, tuple(free), float(r @ r), rms, n, sigma, s2, tau,
-                 bool(sol.success), resid, cond, cov, release_bound, chi2_p, len(r) - nx,
-                 tau_p, prob.sub.path_weight)
+    return XiFit(ext, th, tuple(free), float(r[:nx] @ r[:nx]) + chi2_p, rms, n, sigma, s2,
+                 tau, bool(sol.success), resid, cond, cov, release_bound, chi2_p, len(r) - nx,
+                 tau_p, w0, prob.sub.path_weight)
 
 
 def gain(ref: XiFit, fit: XiFit, dk: int, tau: float | None = None) -> float:
