@@ -148,7 +148,7 @@ class Diagnosis:
                "named_causes": list(self.named_causes) or ["none"],
                "baseline": {"rms_deg": _num(b.rms_deg), "C_dyn": _num(cd),
                             "C_dyn_sigma": _num(sd), "C_malpha": _num(b.theta["Cmalpha"]),
-                            "C_Lalpha": _num(b.theta["CLalpha"]),
+                            "C_Lalpha": _num(b.theta.get("CLalpha", math.nan)),
                             "C_Lalpha_sigma": _num(b.sigma.get("CLalpha", math.nan)),
                             "converged": b.converged,
                             "release": _clean(self.release),
@@ -167,7 +167,7 @@ class Diagnosis:
                                "rms_deg": _num(f.rms_deg), "C_dyn": _num(ce),
                                "C_dyn_sigma": _num(se),
                                "C_malpha": _num(f.theta["Cmalpha"]),
-                               "C_Lalpha": _num(f.theta["CLalpha"]),
+                               "C_Lalpha": _num(f.theta.get("CLalpha", math.nan)),
                                "C_Lalpha_sigma": _num(f.sigma.get("CLalpha", math.nan)),
                                "rms_over_noise_floor": _num(f.rms_deg
                                                             / self.noise_floor_deg)}
