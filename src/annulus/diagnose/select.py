@@ -51,6 +51,7 @@ from annulus.diagnose.xifit import (
     gain,
     k1_at,
     predict_late,
+    refine,
     sim_of,
 )
 from annulus.match.start import start_values
@@ -458,8 +459,11 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                          f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
                          f"check (ratio {held2.get('ratio', math.nan):.2f})")
     named = tuple(s.cause.effect for s in steps)
+    base = refine(inp, base)
     shown = base
     ext_c = _extended(inp, steps, side) if steps else None
+    if ext_c is not None and ext_c.fit is not None:
+        ext_c = replace(ext_c, fit=refine(inp, ext_c.fit))
     for s in steps:
         if s.not_separable and not set(s.not_separable) <= set(named):
             notes.append(f"{' and '.join(s.not_separable)} share a signature and the data "

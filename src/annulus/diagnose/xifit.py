@@ -12,9 +12,11 @@ the swerve, the lift turning with the precession), so that each model, extended 
 measures its own C_Lα, under the table's weak prior (15% of nominal, half WORLD.md's range).
 Each channel's noise is profiled out on its own, in the covariance and in `gain` (the ΔBIC of
 one fit over another); the path's weight in the objective is set, as in the match fit, from
-the fit's own residuals (the two channels' s² τ). C_D is held at the one the data support
-(`DiagnosisInput.aero`: the fall's). Without a path C_Lα keeps the table's prior (or a
-measured one in `aero`). The release coning is
+the fit's own residuals (the two channels' s² τ). C_D is fitted too, under the fall's
+measurement as its prior (`DiagnosisInput.aero`): held, its error would scale every fitted
+coefficient (the speed, hence the dynamic pressure, follows it). The roll rate is held at
+the measured one and the covariance carries its error (`held_nuisances`). Without a path C_Lα keeps the table's prior (or
+a measured one in `aero`). The release coning is
 bounded by what a release leaves (`RELEASE_RATE_MAX`, through a tanh map of its magnitude),
 except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
 
@@ -53,6 +55,8 @@ DT_S = 5.0e-3
 RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
 BASE = ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg", "alpha0_y_deg") + RELEASE
 CLALPHA_SIGMA = 0.1   # the table's C_Lα prior without a measurement (as match.fit's, rounded)
+CD_PRIOR_REL = 0.03        # C_D without a fall: the table's, half WORLD.md's range
+CD_MOVE = 4.0              # sigma of its prior by which `refine` may move C_D
 CLALPHA_PRIOR_REL = 0.15   # with the swerve in the fit: half WORLD.md's range (as match.fit's)
 REWEIGH = 0.25   # the path's weight is re-solved for when its s² τ balance moves it by more
 U_STEP = 0.01             # the Jacobian's step in the bounded coning's internal u
@@ -203,10 +207,8 @@ class _Problem:
 
     def fun(self, x):
         r = self.data_r(x)
-        if "CLalpha" in self.free:
-            mu, s = self.prior
-            r = np.append(r, (x[self.free.index("CLalpha")] - mu) / s)
-        return r
+        return np.append(r, [(x[self.free.index(k)] - mu) / sd
+                             for k, (mu, sd) in self.prior.items() if k in self.free])
 
     def jac(self, x):
         r0 = self.data_r(x)
@@ -229,28 +231,50 @@ class _Problem:
             th = dict(th0)
             th[k] += h
             J[:, j] = (self._residuals(th) - r0) / h
-        if "CLalpha" in self.free:
-            row = np.zeros((1, len(self.free)))
-            row[0, self.free.index("CLalpha")] = 1.0 / self.prior[1]
-            J = np.vstack([J, row])
-        return J
+        ks = [k for k in self.prior if k in self.free]
+        rows = np.zeros((len(ks), len(self.free)))
+        for i, k in enumerate(ks):
+            rows[i, self.free.index(k)] = 1.0 / self.prior[k][1]
+        return np.vstack([J, rows])
+
+
+def cd_prior(inp: DiagnosisInput) -> tuple[float, float]:
+    """C_D's Gaussian prior (mean, sigma): the fall's (`aero`), else the table's with
+    `CD_PRIOR_REL` of nominal."""
+    m = inp.model
+    return inp.aero.get("CD", (m.CD, CD_PRIOR_REL * m.CD))
+
+
+def held_nuisances(inp: DiagnosisInput, theta: dict[str, float], free: list[str]
+                   ) -> dict[str, tuple[float, float]]:
+    """{name: (value, sigma)} of the parameters a fit holds but whose uncertainty its
+    covariance carries: C_D where it is not free (at its prior), and the measured roll rate
+    (where the model takes it as measured)."""
+    out = {}
+    if "CD" not in free:
+        out["CD"] = (theta["CD"], cd_prior(inp)[1])
+    if inp.data.p_sigma_rps > 0 and "p0_rps" not in theta:
+        out["p_rps"] = (inp.data.p_rps, inp.data.p_sigma_rps)
+    return out
 
 
 def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
            sel: np.ndarray | None = None, max_nfev: int = 60, hold: tuple[str, ...] = (),
-           release_bound: bool = True) -> XiFit:
+           release_bound: bool = True, free_cd: bool = False) -> XiFit:
     """Fit the baseline parameters plus `ext`'s from `theta0` over samples `sel`, the release
-    coning within a release's bound (`release_bound`) or free (nutation's)."""
+    coning within a release's bound (`release_bound`) or free (nutation's); C_D held at the
+    fall's, or with `free_cd` fitted under it (`refine`)."""
     sel = np.arange(inp.data.n) if sel is None else sel
     theta = dict(NEUTRAL)
     theta.update(theta0)
-    if "CD" in inp.aero:   # held at the measured one
-        theta["CD"] = inp.aero["CD"][0]
-    free = [k for k in BASE + ext.names if k not in hold]
+    if not theta.get("CD"):   # from the fall's (its prior's mean)
+        theta["CD"] = cd_prior(inp)[0]
+    free = [k for k in BASE + ext.names if k not in hold] + (["CD"] if free_cd else [])
     cmax = release_cone_deg(inp.model, inp.data.p_rps, RELEASE_RATE_MAX) \
         if release_bound else None
     prob = _Problem(inp, theta, free, ext, sel, None, cmax)
-    prob.prior = prior = clalpha_prior(inp, prob.sub.has_path)
+    prior = clalpha_prior(inp, prob.sub.has_path)
+    prob.prior = priors = {"CLalpha": prior, "CD": cd_prior(inp)}
     scale = np.array([1.0 if prob.cone_max is not None and k in RELEASE
                       else SCALE.get(k) or ext.scales[k] for k in free])
 
@@ -266,12 +290,16 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         w0 = prob.sub.path_weight
         w = balanced_path_weight(prob.sub, prob.data_r(sol.x), len(free))
         if abs(w / w0 - 1.0) > REWEIGH:
-            prob = _Problem(inp, prob.unpack(sol.x), free, ext, sel, prior, cmax,
+            prob = _Problem(inp, prob.unpack(sol.x), free, ext, sel, priors, cmax,
                             replace(prob.sub, path_weight=w))
             sol = solve(prob, prob.pack(prob.theta))
     th = prob.unpack(sol.x)
     r = prob.data_r(sol.x)
-    J = prob.jac(sol.x)[: len(r)]
+    # the held C_D and the measured roll rate carried as nuisances
+    nuis = held_nuisances(inp, th, free)
+    J = np.column_stack([prob.jac(sol.x)[: len(r)]]
+                        + [(prob._residuals(dict(th, **{k: v + STEPS[k]})) - r) / STEPS[k]
+                           for k, (v, _) in nuis.items()])
     n = nx
     info, s2, tau = scaled_information(J[:nx], r[:nx], len(free))
     chi2_p, tau_p, w0 = 0.0, 1.0, 1.0
@@ -281,9 +309,15 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         # at the drop's common weight, so that the chi-squares of its fits compare
         w0 = inp.data.path_weight
         chi2_p = float(r[nx:] @ r[nx:]) * (w0 / prob.sub.path_weight) ** 2
-    if "CLalpha" in free:
-        info[free.index("CLalpha"), free.index("CLalpha")] += 1.0 / prior[1] ** 2
-    cov = safe_inverse(info)
+    for name, (_, sd) in priors.items():
+        if name in free:
+            info[free.index(name), free.index(name)] += 1.0 / sd ** 2
+    k = len(free)
+    for i, (_, sd) in enumerate(nuis.values()):
+        info[k + i, k + i] += 1.0 / sd ** 2
+    # the free parameters' covariance with the nuisances marginalised; `info` conditional
+    cov = safe_inverse(info)[:k, :k]
+    info = info[:k, :k]
     sigma = {k: float(math.sqrt(max(cov[i, i], 0.0))) for i, k in enumerate(free)}
     if prob.cone_max is not None:   # the bounded coning's are u's, not the coning's
         sigma.update({k: math.nan for k in RELEASE if k in sigma})
@@ -305,6 +339,19 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
     return XiFit(ext, th, tuple(free), float(r[:nx] @ r[:nx]) + chi2_p, rms, n, sigma, s2,
                  tau, bool(sol.success), resid, cond, cov, release_bound, chi2_p, len(r) - nx,
                  tau_p, w0, prob.sub.path_weight)
+
+
+def refine(inp: DiagnosisInput, fit: XiFit) -> XiFit:
+    """`fit` solved again with C_D free under the fall's prior, from its own solution. The
+    model search holds C_D (a free one would take up any misfit of a wrong model); the
+    chosen model's C_D is then measured, so that the fall's error does not scale its
+    coefficients. Kept as it is where C_D moves beyond `CD_MOVE` sigma of the fall's."""
+    hold = tuple(k for k in BASE + fit.ext.names if k not in fit.free)
+    f = fit_xi(inp, fit.theta, fit.ext, hold=hold, release_bound=fit.release_bound,
+               free_cd=True)
+    mu, sd = cd_prior(inp)
+    ok = f.converged and abs(f.theta["CD"] - mu) <= CD_MOVE * sd and f.chi2 <= fit.chi2
+    return f if ok else fit
 
 
 def gain(ref: XiFit, fit: XiFit, dk: int, tau: float | None = None) -> float:
