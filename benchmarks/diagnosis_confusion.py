@@ -79,6 +79,11 @@ def one_pair(job):
                             "named": tuple(d.named_causes), "s": time.perf_counter() - t0})
 
 
+def _cdyn_text(r: dict) -> str:
+    err = r["C_dyn_fit"] - r["C_dyn"]
+    return f"  C_dyn error {err:+.5f} ({err / r['C_dyn_sigma']:+.1f} sigma)"
+
+
 def cdyn_summary(label: str, rr: list[dict]) -> None:
     """The final model's C_dyn against the truth: within 0.01, within 2.5 sigma."""
     err = np.array([r["C_dyn_fit"] - r["C_dyn"] for r in rr])
@@ -104,12 +109,12 @@ def pairs_main(a) -> None:
         res, sres = [], []
         for r in ex.map(one_pair, jobs, chunksize=1):
             res.append(r)
-            print(f"  {'+'.join(r['pair'])} seed {r['seed']} -> {'+'.join(r['named']) or 'none'}",
-                  file=sys.stderr, flush=True)
+            print(f"  {'+'.join(r['pair'])} seed {r['seed']} -> {'+'.join(r['named']) or 'none'}"
+                  f"{_cdyn_text(r)}", file=sys.stderr, flush=True)
         for r in ex.map(one, singles, chunksize=1):
             sres.append(r)
-            print(f"  {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}",
-                  file=sys.stderr, flush=True)
+            print(f"  {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}"
+                  f"{_cdyn_text(r)}", file=sys.stderr, flush=True)
     right = [set(r["named"]) == set(r["pair"]) for r in res]
     either = [bool(set(r["named"]) & set(r["pair"])) for r in res]
     rows = []
@@ -181,6 +186,9 @@ def main() -> None:
     wrong = [r for r in res if r["named"] != r["effect"]]
     for r in wrong:
         print(f"  wrong: {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}")
+    cdyn_summary("named right", [r for r, k in zip(res, ok) if k])
+    for r in res:
+        print(f"  {r['effect']} size {r['size']} seed {r['seed']} -> {r['named']}{_cdyn_text(r)}")
     print(f"median diagnosis time {np.median([r['s'] for r in res]):.1f} s")
 
 
