@@ -1066,7 +1066,12 @@ def test_termination_signals_unwind_the_command(sig, capsys):
         finally:
             cleaned.append(True)
 
-    assert main([]) == 128 + sig
-    assert cleaned == [True]
-    assert capsys.readouterr().err == "annulus-x: terminated\n"
-    assert signal.getsignal(sig) is signal.SIG_DFL
+    # under nohup SIGHUP starts ignored, and a command leaves it so: the test wants a default
+    before = signal.signal(sig, signal.SIG_DFL)
+    try:
+        assert main([]) == 128 + sig
+        assert cleaned == [True]
+        assert capsys.readouterr().err == "annulus-x: terminated\n"
+        assert signal.getsignal(sig) is signal.SIG_DFL
+    finally:
+        signal.signal(sig, before)

@@ -636,8 +636,10 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
             in (("forward", t < t.min() + EARLY * span, t >= t.min() + EARLY * span),
                 ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span))]
     # the release coning is held at the whole drop's fit (the release state, fitted once),
-    # unless the coning is the cause on trial
-    rel = () if c.effect == "nutation" else RELEASE
+    # unless the coning is the cause on trial; so is C_Lα (measured once, from the whole
+    # swerve): the check is on the motion the model predicts, from the yaw alone
+    rel = ("CLalpha",) + (() if c.effect == "nutation" else RELEASE)
+    inp = replace(inp, data=replace(inp.data, cg_t_s=None))
     h_ref = tuple(set(_hold_of(ref)) | set(rel))
     h_c = tuple(set(_hold_of(c.fit)) | set(rel))
     fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=h_ref,

@@ -345,7 +345,11 @@ def refine(inp: DiagnosisInput, fit: XiFit) -> XiFit:
     """`fit` solved again with C_D free under the fall's prior, from its own solution. The
     model search holds C_D (a free one would take up any misfit of a wrong model); the
     chosen model's C_D is then measured, so that the fall's error does not scale its
-    coefficients. Kept as it is where C_D moves beyond `CD_MOVE` sigma of the fall's."""
+    coefficients. Kept as it is where C_D moves beyond `CD_MOVE` sigma of the fall's, and
+    where no fall measured C_D (the yaw alone would set it by the misfit of what the model
+    lacks, a campaign's Magnus moment, say)."""
+    if "CD" not in inp.aero:
+        return fit
     hold = tuple(k for k in BASE + fit.ext.names if k not in fit.free)
     f = fit_xi(inp, fit.theta, fit.ext, hold=hold, release_bound=fit.release_bound,
                free_cd=True)
