@@ -153,10 +153,14 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     first, clear of where the previous frame had the model, and the outer edge is fitted
     against the background carried through it; a frame without a prior is measured once
     to find the model, then again from that. `prior`: the last call's TopPrior (or a
-    FrameMeasurement, or None); its weave starts this frame's registration (`register`'s
-    guess: the gate moves smoothly)."""
-    last, guess = (prior.measurement, prior.weave) if isinstance(prior, TopPrior) else \
-        (prior, None)
+    FrameMeasurement, or None); its measurement starts this frame's edge fits."""
+    last = prior.measurement if isinstance(prior, TopPrior) else prior
+    # Each frame's weave is searched afresh (no `guess`). Refined from the previous frame's,
+    # its error is as large (0.03 px) but follows the previous frame's (lag-1 correlation
+    # 0.96 against 0.5): the base centre's sigma, scaled to the frame-to-frame scatter
+    # (`geometry.calibrate_sigma`), came out 7 times too small, and fusion's cross-camera
+    # check could not make that up (tests/test_sigma_calibration.py).
+    guess = None
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
         if last is None:
