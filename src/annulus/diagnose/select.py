@@ -293,8 +293,6 @@ def _k_xi(name: str, fit: XiFit | None) -> int:
 def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], side: dict,
                 names: list[str]) -> list[Candidate]:
     """Each of `names` weighed against the model `ref` it extends."""
-    good = [f for f in fits.values() if f is not None]
-    tau = min([ref, *good], key=lambda f: f.chi2).tau
     t_end = float(inp.data.t_s[-1])
     out = []
     for name in names:
@@ -310,7 +308,7 @@ def _candidates(inp: DiagnosisInput, ref: XiFit, fits: dict[str, XiFit | None], 
         if name == "periodic_forcing" and not F_RANGE_HZ[0] <= f.theta["force_hz"] \
                 <= F_RANGE_HZ[1]:
             continue    # a forcing gone to zero frequency is a steady tilt, not a forcing
-        dbx = gain(ref, f, _k_xi(name, f), tau) if f else 0.0
+        dbx = gain(ref, f, _k_xi(name, f)) if f else 0.0
         total = dbx + (s.delta_bic if s is not None else 0.0)
         sp = sim_of(inp, f.theta, f.ext, t_end) if f else None
         size = effect_size(name, f.theta if f else {}, sp, s.size if s else {})

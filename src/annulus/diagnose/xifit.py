@@ -360,10 +360,13 @@ def refine(inp: DiagnosisInput, fit: XiFit) -> XiFit:
 
 def gain(ref: XiFit, fit: XiFit, dk: int, tau: float | None = None) -> float:
     """ΔBIC of `fit` over `ref` (k = `dk` more parameters): the complex yaw's (correlation
-    time `tau`, default the better fit's) plus the path's, each channel with its own noise
-    level profiled out, so that neither's weight in the objective counts."""
+    time `tau`, default the shorter of the two fits' residuals') plus the path's, each
+    channel with its own noise level profiled out, so that neither's weight in the objective
+    counts. The shorter: a model's unexplained structure lengthens its residual's, and
+    neither the reference's (an effect it lacks) nor the fit's (a second effect it lacks,
+    a forcing left by a fitted nutation) should discount what the fit did explain."""
     if tau is None:
-        tau = min(ref, fit, key=lambda f: f.chi2).tau
+        tau = min(ref.tau, fit.tau)
     g = delta_bic(ref.chi2_xi, fit.chi2_xi, ref.n, tau, dk)
     if ref.n_path and fit.n_path == ref.n_path:
         g += delta_bic(ref.chi2_path / ref.path_weight ** 2,
