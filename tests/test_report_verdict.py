@@ -33,6 +33,12 @@ def test_named_cause_gives_the_extended_models_cdyn():
     assert j["C_dyn"] == -0.0931 and j["model"] == "extended" and j["baseline_rejected"]
 
 
+def test_a_small_sigma_is_shown_to_its_first_significant_digit():
+    ext = dict(DIAG["extended"], C_dyn=-0.10002036, C_dyn_sigma=5.9e-05)
+    v = verdict(FIT, dict(DIAG, extended=ext), "drop16")
+    assert "C_dyn = -0.10002 +- 0.00006 (extended" in v.headline()
+
+
 def test_named_causes_list_wins_over_named_cause():
     d = dict(DIAG, named_causes=["periodic_forcing", "light_offset"])
     v = verdict(FIT, d)

@@ -65,7 +65,7 @@ class Verdict:
 
     def headline(self) -> str:
         """The answer in one sentence."""
-        cd = f"C_dyn = {_f(self.cdyn, 3)} +- {_f(self.cdyn_sigma, 3)}"
+        cd = f"C_dyn = {_pm(self.cdyn, self.cdyn_sigma, 3)}"
         if self.causes:
             tail = (f"; the baseline leaves {_x(self.baseline_ratio)} the noise floor"
                     if math.isfinite(self.baseline_ratio) else "")
@@ -84,8 +84,7 @@ class Verdict:
             why = why or ("the named cause describes the drop and the baseline does not"
                           if self.causes else "its residual is far above the noise")
             out.append(f"Rejected: the baseline 6-DOF (no effect), C_dyn = "
-                       f"{_f(self.baseline_cdyn, 4)} +- {_f(self.baseline_cdyn_sigma, 4)}: "
-                       f"{why}.")
+                       f"{_pm(self.baseline_cdyn, self.baseline_cdyn_sigma, 4)}: {why}.")
         return out
 
     def lines(self) -> list[str]:
@@ -172,6 +171,15 @@ def _ratio(a: float, b: float) -> float:
 
 def _f(v: float, digits: int) -> str:
     return f"{v:.{digits}f}" if math.isfinite(v) else "n/a"
+
+
+def _pm(v: float, sigma: float, least: int) -> str:
+    """"v +- sigma" to at least `least` decimals and to the sigma's first significant one
+    (a sigma of 6e-5 is not "0.000")."""
+    d = least
+    if math.isfinite(sigma) and sigma > 0:
+        d = min(max(least, -math.floor(math.log10(sigma))), 8)
+    return f"{_f(v, d)} +- {_f(sigma, d)}"
 
 
 def _x(r: float) -> str:
