@@ -635,9 +635,8 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
                 ("backward", t > t.max() - EARLY * span, t <= t.max() - EARLY * span))]
     # the release coning is held at the whole drop's fit (the release state, fitted once),
     # unless the coning is the cause on trial; so is C_Lα (measured once, from the whole
-    # swerve): the check is on the motion the model predicts, from the yaw alone
+    # swerve): the check is on the motion the model predicts, the yaw's and the path's
     rel = ("CLalpha",) + (() if c.effect == "nutation" else RELEASE)
-    inp = replace(inp, data=replace(inp.data, cg_t_s=None))
     h_ref = tuple(set(_hold_of(ref)) | set(rel))
     h_c = tuple(set(_hold_of(c.fit)) | set(rel))
     fits = [(_submit(pool, fit_xi, inp, ref.theta, ref.ext, fs, hold=h_ref,
@@ -647,9 +646,12 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
             for _, fs, _ in ways]
     for (way, _, ts), (b_e, e_e) in zip(ways, fits):
         b_e, e_e = b_e(), e_e()
-        rb, re_ = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
-        ratios.append(re_ / rb)
-        out[f"{way}_ratio"] = re_ / rb
+        (rb, pb), (re_, pe) = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
+        # each channel's ratio, the two by their geometric mean (a wind shows in the path,
+        # a nutation in the yaw)
+        r = re_ / rb if not (math.isfinite(pb) and pb > 0) else math.sqrt(re_ / rb * pe / pb)
+        ratios.append(r)
+        out[f"{way}_ratio"] = r
     return {"check": "fitted on 60% of the drop (first, then last), predicting the rest",
             "ratio": float(np.sqrt(ratios[0] * ratios[1])), **out}
 

@@ -388,8 +388,16 @@ def k1_at(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_s: flo
     return float(np.mean(np.abs(a - b)))
 
 
-def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> float:
-    """RMS (deg, per component) of the fit's prediction error at samples `sel`."""
+def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> tuple[float, float]:
+    """The fit's prediction error at samples `sel`: the complex yaw's RMS (deg, per
+    component) and the path's RMS over its noise (its best straight line in time over those
+    samples taken out; NaN without a path there)."""
     xi = model_xi(inp, fit.theta, fit.ext, sel)
     d = (inp.data.xi_deg[sel] - xi)
-    return float(np.sqrt(np.mean(np.abs(d) ** 2) / 2))
+    rx = float(np.sqrt(np.mean(np.abs(d) ** 2) / 2))
+    prob = _Problem(inp, fit.theta, [], fit.ext, sel, {})
+    if not prob.sub.has_path:
+        return rx, math.nan
+    prob.sub = replace(prob.sub, path_weight=1.0)
+    rp = prob._residuals(fit.theta)[2 * len(sel):]
+    return rx, float(np.sqrt(np.mean(rp ** 2)))
