@@ -26,10 +26,11 @@ CASES = {
     "air_current": ({"speed_fps": 2.0, "az_deg": 200.0}, "speed_fps", 2.0),
 }
 # measured (benchmarks/diagnosis_rendered.py): none 0.82, aero_trim 0.85, air_current 1.03,
-# light_offset 1.33 -- its excess lies in the first 0.2 s, where one camera alone sees the
-# model (0.94 from 0.2 s on). With each frame's weave searched afresh (f41b318) that stretch
-# leaves more: 1.75 over the drop, 0.94 after it. So the model must describe the drop where
-# both cameras see it to RMS_OVER_FLOOR, and the whole drop to RMS_OVER_FLOOR_ALL
+# light_offset 1.33 -- its excess lies in the first 0.3 s, where one camera alone sees the
+# model and one frame's light is off by 0.5 deg (0.83 from 0.3 s on). With each frame's
+# weave searched afresh (f41b318) that stretch leaves more: 1.75 over the drop, 0.94 from
+# 0.2 s on. So the model must describe the drop where both cameras see it to RMS_OVER_FLOOR,
+# and the whole drop to RMS_OVER_FLOOR_ALL
 RMS_OVER_FLOOR = 1.3
 RMS_OVER_FLOOR_ALL = 2.0
 ONE_CAMERA_S = 0.3

@@ -12,10 +12,11 @@ the swerve, the lift turning with the precession), so that each model, extended 
 measures its own C_Lα, under the table's weak prior (15% of nominal, half WORLD.md's range).
 Each channel's noise is profiled out on its own, in the covariance and in `gain` (the ΔBIC of
 one fit over another); the path's weight in the objective is set, as in the match fit, from
-the fit's own residuals (the two channels' s² τ). C_D is fitted too, under the fall's
-measurement as its prior (`DiagnosisInput.aero`): held, its error would scale every fitted
-coefficient (the speed, hence the dynamic pressure, follows it). The roll rate is held at
-the measured one and the covariance carries its error (`held_nuisances`). Without a path C_Lα keeps the table's prior (or
+the fit's own residuals (the two channels' s² τ). C_D is held at the fall's in the model
+search (`DiagnosisInput.aero`; a free one would take up a wrong model's misfit) and its
+sigma carried in the covariance, as the measured roll rate's is (`held_nuisances`); the
+chosen models are then solved with C_D free under the fall's prior (`refine`): held, its
+error would scale every fitted coefficient. Without a path C_Lα keeps the table's prior (or
 a measured one in `aero`). The release coning is
 bounded by what a release leaves (`RELEASE_RATE_MAX`, through a tanh map of its magnitude),
 except in the fits of `nutation`, whose coning is WORLD.md's 10 deg.
@@ -392,12 +393,11 @@ def predict_late(inp: DiagnosisInput, fit: XiFit, sel: np.ndarray) -> tuple[floa
     """The fit's prediction error at samples `sel`: the complex yaw's RMS (deg, per
     component) and the path's RMS over its noise (its best straight line in time over those
     samples taken out; NaN without a path there)."""
-    xi = model_xi(inp, fit.theta, fit.ext, sel)
-    d = (inp.data.xi_deg[sel] - xi)
-    rx = float(np.sqrt(np.mean(np.abs(d) ** 2) / 2))
-    prob = _Problem(inp, fit.theta, [], fit.ext, sel, {})
-    if not prob.sub.has_path:
-        return rx, math.nan
-    prob.sub = replace(prob.sub, path_weight=1.0)
-    rp = prob._residuals(fit.theta)[2 * len(sel):]
-    return rx, float(np.sqrt(np.mean(rp ** 2)))
+    sub = _Problem(inp, fit.theta, [], fit.ext, sel, {}).sub
+    if sub.has_path:   # one run for both channels
+        xi, cg = model_obs(inp, fit.theta, fit.ext, sel, sub.cg_t_s)
+        rp = path_residuals(replace(sub, path_weight=1.0), cg)
+    else:
+        xi, rp = model_xi(inp, fit.theta, fit.ext, sel), None
+    rx = float(np.sqrt(np.mean(np.abs(inp.data.xi_deg[sel] - xi) ** 2) / 2))
+    return rx, math.nan if rp is None else float(np.sqrt(np.mean(rp ** 2)))

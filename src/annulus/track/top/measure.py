@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -136,14 +135,6 @@ def _avoid(lamp_xy, m: FrameMeasurement | None, grow: float = 0.0) -> list:
     return avoid
 
 
-@dataclass(frozen=True)
-class TopPrior:
-    """What a top frame hands the next: its measurement (None when it found no base) and
-    the gate weave measured in it (None when not measured), the next registration's start."""
-    measurement: FrameMeasurement | None
-    weave: tuple[float, float, float] | None
-
-
 def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0, 376.0),
                 lamp_xy=None):
     """(columns, status, prior for the next frame) for one top-camera frame, positions
@@ -152,22 +143,22 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     With a background in the reference (`weave.with_background`) the weave is registered
     first, clear of where the previous frame had the model, and the outer edge is fitted
     against the background carried through it; a frame without a prior is measured once
-    to find the model, then again from that. `prior`: the last call's TopPrior (or a
-    FrameMeasurement, or None); its measurement starts this frame's edge fits."""
-    last = prior.measurement if isinstance(prior, TopPrior) else prior
-    # Each frame's weave is searched afresh (no `guess`). Refined from the previous frame's,
-    # its error is as large (0.03 px) but follows the previous frame's (lag-1 correlation
-    # 0.96 against 0.5): the base centre's sigma, scaled to the frame-to-frame scatter
-    # (`geometry.calibrate_sigma`), came out 7 times too small, and fusion's cross-camera
-    # check could not make that up (tests/test_sigma_calibration.py).
-    guess = None
+    to find the model, then again from that. `prior`: the last call's FrameMeasurement (or
+    None), which starts this frame's edge fits.
+
+    Each frame's weave is searched afresh (`register` without a guess). Refined from the
+    previous frame's, its error is as large (0.03 px) but follows the previous frame's
+    (lag-1 correlation 0.96 against 0.5): the base centre's sigma, scaled to the frame-to-
+    frame scatter (`geometry.calibrate_sigma`), came out 7 times too small, and fusion's
+    cross-camera check could not make that up (tests/test_sigma_calibration.py)."""
+    last = prior
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
         if last is None:
             m = measure_frame(image, picture_columns, None, empty=ref.get("background_small"))
         near = last if last is not None else (m if m.outer is not None else None)
         if near is not None:
-            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0), guess)
+            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
             if shift is not None:
                 bg = (lambda box: background_roi(ref, shift, box))
                 m = measure_frame(image, picture_columns, near, bg)
@@ -178,13 +169,11 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     if ref is not None and shift is None and (m.outer is not None or m.inner is not None
                                               or m.has_light):
         # (nothing measured, nothing to carry back: no weave for an empty frame)
-        shift = register(image, ref, _avoid(lamp_xy, m), guess)
+        shift = register(image, ref, _avoid(lamp_xy, m))
     if shift is not None:
         cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
         cols = _unweave_top(cols, shift, principal_point)
-    # (only this frame's own weave starts the next registration: older ones may be stale)
-    nxt = m if m.outer is not None else None
-    return cols, m.status, (None if nxt is None and shift is None else TopPrior(nxt, shift))
+    return cols, m.status, (m if m.outer is not None else None)
 
 
 def warm_up() -> None:
