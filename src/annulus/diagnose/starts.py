@@ -6,7 +6,11 @@
   linear in the moment, so at each trial frequency four unit responses (cos and sin in time,
   along x and y in B) and the release tilt's two enter a linear least squares; the best
   frequency's 2x2 coefficient matrix is (cos az, sin az)ᵀ(C cos φ, C sin φ), whose leading
-  singular pair gives the moment's axis, amplitude and phase.
+  singular pair gives the moment's axis, amplitude and phase. The response is linearised
+  about the model it extends and, where that model's C_malpha is beyond WORLD.md's 10 % of
+  the table's (a forcing near the precession drags the unforced fit's C_malpha there, and its
+  own precession then sits on the wrong line), also about the table's C_malpha; the start is
+  the better of the two scans.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from annulus.match.forward import solve_ics
 F_RANGE_HZ = (0.1, 1.6)      # beyond WORLD.md's 0.2-1.0 Hz on both sides
 SCAN_HZ = np.arange(-0.04, 0.0401, 0.01)
 UNIT_CM = 0.002
+CMALPHA_RANGE = 0.10     # WORLD.md: a body's C_malpha within 10 % of the table's
 
 
 def nutation_start(inp: DiagnosisInput, theta: dict[str, float]) -> dict[str, float]:
@@ -47,12 +52,24 @@ def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarra
     another extension); None when the residual has no line in F_RANGE_HZ to try (a short
     drop, or one seen by one camera only)."""
     ext = ext or EXTENSIONS["periodic_forcing"]
-    freqs = forcing_freqs(inp, resid)
-    if len(freqs) == 0:
-        return None
     th = dict(NEUTRAL)
     th.update(theta)
     th.update(force_c=0.0, force_s=0.0, force_az_deg=0.0)
+    scans = [_scan(inp, th, resid, ext)]
+    table = inp.model.Cmalpha
+    if abs(th["Cmalpha"] / table - 1) > CMALPHA_RANGE:
+        t2 = dict(th, Cmalpha=table)
+        scans.append(_scan(inp, t2, inp.data.xi_deg - model_xi(inp, t2, ext), ext))
+    scans = [s for s in scans if s is not None]
+    return min(scans, key=lambda s: s[0])[1] if scans else None
+
+
+def _scan(inp: DiagnosisInput, th: dict[str, float], resid: np.ndarray, ext
+          ) -> tuple[float, dict[str, float]] | None:
+    """The scan about `th` (the forcing's parameters at zero): its best chi2 and start."""
+    freqs = forcing_freqs(inp, resid)
+    if len(freqs) == 0:
+        return None
     d = inp.data
     x0 = model_xi(inp, th, ext)
     ic = []
@@ -76,7 +93,7 @@ def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarra
         chi2 = float(np.sum((y - A @ c) ** 2))
         if np.isfinite(chi2) and chi2 < best[0]:
             best = (chi2, float(f), c)
-    _, f, c = best
+    chi2, f, c = best
     if c is None:
         return None
     C = np.array([[c[0], c[1]], [c[2], c[3]]])
@@ -84,7 +101,7 @@ def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarra
     u, v = U[:, 0], Vt[0] * S[0]
     if u[0] < 0:
         u, v = -u, -v
-    return dict(th, force_hz=f, force_az_deg=math.degrees(math.atan2(u[1], u[0])),
-                force_c=float(v[0]), force_s=float(v[1]),
-                alpha0_x_deg=th["alpha0_x_deg"] + float(c[4]),
-                alpha0_y_deg=th["alpha0_y_deg"] + float(c[5]))
+    return chi2, dict(th, force_hz=f, force_az_deg=math.degrees(math.atan2(u[1], u[0])),
+                      force_c=float(v[0]), force_s=float(v[1]),
+                      alpha0_x_deg=th["alpha0_x_deg"] + float(c[4]),
+                      alpha0_y_deg=th["alpha0_y_deg"] + float(c[5]))
