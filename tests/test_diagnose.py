@@ -152,6 +152,27 @@ def test_two_hidden_effects_are_named(pair, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_forcing_that_drags_c_malpha_is_found_with_a_trim():
+    """cone70 at 1.3 rps, a 2.2-deg trim and a forcing at 0.51 Hz near its precession: the
+    unforced fit drags C_malpha 60% from the truth and puts its precession at 0.34 Hz; a
+    forcing scanned about that fit alone started at 0.33 Hz and left the trim unseen."""
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    pair = ("aero_trim", "periodic_forcing")
+    fracs = tuple(float(x) for x in np.random.default_rng(52200).uniform(0, 1, 2))
+    inp, truth = hidden_effects_drop(pair, fracs, 52200, off_table=True)
+    d = diagnose(inp)
+    assert set(d.named_causes) == set(pair), d.evidence
+    j = d.to_json()
+    f = j["extended"]["params"]["periodic_forcing"]
+    assert abs(f["freq_hz"] - truth["all_params"]["periodic_forcing"]["freq_hz"]) < 0.01
+    trim = truth["all_params"]["aero_trim"]["trim_deg"]
+    assert abs(j["extended"]["params"]["aero_trim"]["trim_deg"] / trim - 1) < 0.05
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(("k", "off_table"), [(1, False), (2, False), (3, False), (4, True),
                                               (5, True), (6, True)])
 def test_clean_drop_with_release_rate_is_none(k, off_table):
