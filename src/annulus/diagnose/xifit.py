@@ -351,6 +351,10 @@ def refine(inp: DiagnosisInput, fit: XiFit) -> XiFit:
     lacks, a campaign's Magnus moment, say)."""
     if "CD" not in inp.aero:
         return fit
+    if fit.n_path:
+        # at the common weight `fit` was made at (a model of the drop without the light's
+        # line has its own), so that the two chi-squares compare
+        inp = replace(inp, data=replace(inp.data, path_weight=fit.path_weight))
     hold = tuple(k for k in BASE + fit.ext.names if k not in fit.free)
     f = fit_xi(inp, fit.theta, fit.ext, hold=hold, release_bound=fit.release_bound,
                free_cd=True)
