@@ -272,3 +272,25 @@ def test_uncertainties_are_honest():
         z_l.append(abs(m.light_x_px - sc.light_x) / m.sigma_light_x_px)
     assert np.all(np.isfinite(z_c)) and np.all(np.isfinite(z_l))
     assert np.median(z_c) < 3.0 and np.median(z_l) < 3.0
+
+
+def test_fiducial_without_a_dip_against_the_shoulders_medians(monkeypatch):
+    """Bright specks on the bar's shoulders lift their means, not their medians: the dip
+    against the means has mass, against the medians none. That is no fiducial, not a
+    division by zero (which cost a rendered frame, its base clipped at the picture's
+    corner, its whole measurement)."""
+    from annulus.track.top import fiducial as fd
+    from annulus.track.top.ellipse import Ellipse
+
+    guess = 0.7
+
+    def samples(image, e, t, radii_in, dn_scale, window):
+        v = np.full((len(radii_in), len(t)), 200.0)
+        far = np.abs(t - guess) > 0.9 * np.max(np.abs(t - guess))
+        v[:, far] = 255.0
+        return v
+
+    monkeypatch.setattr(fd, "_sample", samples)
+    f = fd.measure_fiducial(np.zeros((752, 1024)), Ellipse(500.0, 400.0, 90.0, 80.0, 10.0),
+                            guess_t=guess, blur_px=1.0)
+    assert math.isnan(f.angle_deg) and math.isnan(f.sigma_deg)

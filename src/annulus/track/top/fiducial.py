@@ -158,7 +158,11 @@ def measure_fiducial(image: np.ndarray, outer: Ellipse, *, guess_t: float | None
     # samples 0.3 px apart are correlated over about a pixel: count independent ones
     corr = max(1.0, 1.0 / (step * r_mid))
     sd = float(np.std(depth[sh])) * math.sqrt(corr)
-    sig_t = sd * math.sqrt(float((off[m] ** 2).sum())) / float(depth[m].sum())
+    mass = float(depth[m].sum())
+    if not mass > 0:
+        # no dip against the shoulders' medians (bright specks had lifted their means)
+        return Fiducial()
+    sig_t = sd * math.sqrt(float((off[m] ** 2).sum())) / mass
     phi = _param_to_angle(outer, tc)
     dphi = outer.a * outer.b / (outer.a**2 * math.cos(tc) ** 2 + outer.b**2 * math.sin(tc) ** 2)
     th = math.radians(outer.theta_deg)
