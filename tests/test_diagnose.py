@@ -173,6 +173,22 @@ def test_a_forcing_that_drags_c_malpha_is_found_with_a_trim():
 
 
 @pytest.mark.slow
+def test_a_large_light_line_and_a_camera_tilt():
+    """model1 at 2.61 rps, a 3.5-deg light line and a camera tilted 0.64 deg: the drop's path
+    weight, balanced against a yaw that still held the line, had swamped the first fit of the
+    drop without it (C_dyn +0.78, 52 deg RMS) and crashed the diagnosis."""
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    pair = ("light_offset", "camera_pose_error")
+    fracs = tuple(float(x) for x in np.random.default_rng(51602).uniform(0, 1, 2))
+    inp, truth = hidden_effects_drop(pair, fracs, 51602, off_table=True)
+    d = diagnose(inp)
+    assert set(d.named_causes) == set(pair), d.evidence
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(("k", "off_table"), [(1, False), (2, False), (3, False), (4, True),
                                               (5, True), (6, True)])
 def test_clean_drop_with_release_rate_is_none(k, off_table):

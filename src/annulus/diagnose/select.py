@@ -529,7 +529,9 @@ def _without_light(inp: DiagnosisInput, line: dict[str, float]) -> DiagnosisInpu
 
     g = _line_basis(inp, np.arange(inp.data.n))
     xi = inp.data.xi_deg - complex(line["line_x_deg"], line["line_y_deg"]) * g
-    return replace(inp, data=replace(inp.data, xi_deg=xi))
+    # the path's weight found afresh from the data's default: the drop's (balanced against a
+    # yaw that still held the line) would let the path swamp the first fit of this one
+    return replace(inp, data=replace(inp.data, xi_deg=xi, path_weight=1.0))
 
 
 def _with_light(f: XiFit | None, line: dict[str, float]) -> XiFit | None:

@@ -33,7 +33,10 @@ CMALPHA_RANGE = 0.10     # WORLD.md: a body's C_malpha within 10 % of the table'
 
 def nutation_start(inp: DiagnosisInput, theta: dict[str, float]) -> dict[str, float]:
     coeffs = {k: theta[k] for k in ("Cdyn", "Cmalpha", "CLalpha", "CD") if k in theta}
-    ics, _ = solve_ics(inp.data, coeffs, nutation=True)
+    try:
+        ics, _ = solve_ics(inp.data, coeffs, nutation=True)
+    except np.linalg.LinAlgError:   # a diverged model's responses (not finite): no start
+        return dict(theta)
     return dict(theta, **ics)
 
 
