@@ -684,7 +684,7 @@ def test_non_ascii_digit_names_beside_frames_are_ignored(tmp_path, capsys):
     assert list(pd.read_csv(out).frame) == [1, 2, 3]
 
 
-@pytest.mark.slow  # starts a pool of workers: 15-30 s on a loaded machine
+@pytest.mark.slow  # starts a pool of workers: 15-40 s on a loaded machine
 def test_workers_capped_at_the_cores(tmp_path, capsys):
     assert cap_workers(1000) == (os.cpu_count() or 1)
     with pytest.raises(InputError):
@@ -692,8 +692,9 @@ def test_workers_capped_at_the_cores(tmp_path, capsys):
     c = tmp_path / "clip"
     _flat_clip(c)
     out = tmp_path / "t.csv"
+    # a pool's start beside another xdist worker's renders took over 30 s: hung is longer
     assert _run(track_main, [str(c), "--model", "model3", "--out", str(out),
-                             "--workers", "1000"]) == 0
+                             "--workers", "1000"], timeout=120) == 0
     capsys.readouterr()
     assert len(pd.read_csv(out)) == 3
 
