@@ -160,7 +160,7 @@ def measure_fiducial(image: np.ndarray, outer: Ellipse, *, guess_t: float | None
     sd = float(np.std(depth[sh])) * math.sqrt(corr)
     mass = float(depth[m].sum())
     if not mass > 0:
-        # no dip against the shoulders' medians (bright specks had lifted their means)
+        # no dip against the shoulders' medians (the loop's means can show one they do not)
         return Fiducial()
     sig_t = sd * math.sqrt(float((off[m] ** 2).sum())) / mass
     phi = _param_to_angle(outer, tc)
