@@ -54,6 +54,7 @@ from annulus.diagnose.xifit import (
     refine,
     sim_of,
 )
+from annulus.match.forward import DropData
 from annulus.match.start import start_values
 from annulus.physics.sixdof import simulate
 
@@ -531,7 +532,7 @@ def _without_light(inp: DiagnosisInput, line: dict[str, float]) -> DiagnosisInpu
     xi = inp.data.xi_deg - complex(line["line_x_deg"], line["line_y_deg"]) * g
     # the path's weight found afresh from the data's default: the drop's (balanced against a
     # yaw that still held the line) would let the path swamp the first fit of this one
-    return replace(inp, data=replace(inp.data, xi_deg=xi, path_weight=1.0))
+    return replace(inp, data=replace(inp.data, xi_deg=xi, path_weight=DropData.path_weight))
 
 
 def _with_light(f: XiFit | None, line: dict[str, float]) -> XiFit | None:

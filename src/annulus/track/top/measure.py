@@ -151,19 +151,18 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     (lag-1 correlation 0.96 against 0.5): the base centre's sigma, scaled to the frame-to-
     frame scatter (`geometry.calibrate_sigma`), came out 7 times too small, and fusion's
     cross-camera check could not make that up (tests/test_sigma_calibration.py)."""
-    last = prior
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
-        if last is None:
+        if prior is None:
             m = measure_frame(image, picture_columns, None, empty=ref.get("background_small"))
-        near = last if last is not None else (m if m.outer is not None else None)
+        near = prior if prior is not None else (m if m.outer is not None else None)
         if near is not None:
             shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
             if shift is not None:
                 bg = (lambda box: background_roi(ref, shift, box))
                 m = measure_frame(image, picture_columns, near, bg)
     if m is None:
-        m = measure_frame(image, picture_columns, last)
+        m = measure_frame(image, picture_columns, prior)
     cols = measurement_columns(m)
     cols.update(weave_dx_px=math.nan, weave_dy_px=math.nan, weave_deg=math.nan)
     if ref is not None and shift is None and (m.outer is not None or m.inner is not None
