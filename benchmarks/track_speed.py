@@ -102,6 +102,11 @@ def _track(clip: Path, spec, workers: int) -> tuple[float, float]:
     return time.perf_counter() - t0, time.process_time() - c0
 
 
+def _in_turn(frames, depth=3, work=None):
+    """`prefetched` without its thread (and so with no time to spare for `work`)."""
+    return iter(frames) if work is None else ((f, work(f, False)) for f in frames)
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--clip")
@@ -149,7 +154,7 @@ def main() -> None:
     if a.stages:
         d, _ = _decode(clip)
         run = importlib.import_module("annulus.track.run")
-        threaded, run.prefetched = run.prefetched, iter   # one thread: the stages add up
+        threaded, run.prefetched = run.prefetched, _in_turn   # one thread: the stages add up
         try:
             with stage_clock() as seen:
                 total, _ = _track(clip, spec, 1)

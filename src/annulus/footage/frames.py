@@ -71,10 +71,15 @@ def folder_video(folder: Path) -> Path | None:
 SWITCH_S = 0.0005   # s: the interpreter's thread switch interval while a reader runs
 
 
-def prefetched(frames: Iterator[Frame], depth: int = 3) -> Iterator[Frame]:
+def prefetched(frames: Iterator[Frame], depth: int = 3, work=None) -> Iterator:
     """`frames` in the same order, decoded up to `depth` ahead in a reader thread: OpenCV's
     decode releases the GIL, so the next frame's decode overlaps this one's measurement.
-    An error in the reader is raised here; closing this generator stops the reader."""
+    An error in the reader is raised here; closing this generator stops the reader.
+
+    `work(frame, spare)`, if given, runs in the reader thread on each frame before it is
+    handed over, and (frame, its result) pairs are yielded. `spare` is True when a decoded
+    frame is already waiting (the consumer is the slower: the reader's time is spare), so
+    that work which the consumer would otherwise do itself can be taken on only then."""
     q: queue.Queue = queue.Queue(depth)
     stop = threading.Event()
 
@@ -90,7 +95,8 @@ def prefetched(frames: Iterator[Frame], depth: int = 3) -> Iterator[Frame]:
     def read() -> None:
         try:
             for fr in frames:
-                if not put((fr, None)):
+                item = fr if work is None else (fr, work(fr, q.qsize() > 0))
+                if not put((item, None)):
                     break
             else:
                 put((None, None))

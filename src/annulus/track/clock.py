@@ -17,8 +17,10 @@ dark (the release lamp would be lost).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -39,13 +41,18 @@ class Clock:
         return self.tau_s + np.asarray(frame, float) / self.fps
 
 
+@nb.njit(cache=True)
 def _overlap(stamps: np.ndarray, e: float, period: float, pulse: float) -> np.ndarray:
-    a, b = stamps - e / 2, stamps + e / 2
-    j0 = np.floor(a / period)
+    """Seconds of each exposure [s - e/2, s + e/2] that fall in a lit pulse (compiled: the
+    clock's fits evaluate it a thousand times a clip)."""
     ov = np.zeros_like(stamps)
-    for dj in (-1.0, 0.0, 1.0):  # exposures are shorter than the period
-        p0 = (j0 + dj) * period
-        ov += np.clip(np.minimum(b, p0 + pulse) - np.maximum(a, p0), 0.0, None)
+    for i in range(stamps.size):
+        a, b = stamps[i] - e / 2, stamps[i] + e / 2
+        j0 = math.floor(a / period)
+        for dj in (-1.0, 0.0, 1.0):  # exposures are shorter than the period
+            p0 = (j0 + dj) * period
+            v = min(b, p0 + pulse) - max(a, p0)
+            ov[i] += 0.0 if v < 0.0 else v   # (NaN stays NaN)
     return ov
 
 

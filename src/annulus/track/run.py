@@ -70,8 +70,44 @@ class ClipPlan:
     jobs: tuple[_Job, ...]
 
 
-def _measure(frame: Frame, job: _Job, prior):
-    """Row of raw measurements for one decoded frame, the prior for the next, and JPEG."""
+def _early(frame: Frame, job: _Job, weave: bool) -> dict:
+    """What a frame's measurement needs that does not depend on the frame before: the mark
+    levels and, with `weave` (a top camera's frames that show the model), every gate-weave
+    patch's shift (`weave.search_all`)."""
+    img = frame.image
+    if img is None:
+        return {}
+    lamp = None if job.lamp_xy is None else np.asarray(job.lamp_xy)
+    out = {"box_level": marks.box_level(img, job.spec.marks.timing_lamp_box_px),
+           "lamp_level": marks.lamp_level(img, lamp)}
+    if weave and job.spec.kind != "side" and job.ref is not None:
+        from annulus.track.weave import search_all
+        out["searched"] = search_all(img, job.ref)
+    return out
+
+
+def _measured(frames, job: _Job):
+    """(frame, row, JPEG) for each of `frames` in order, decoded ahead in a reader thread,
+    each run of `CHUNK` frames measured from no prior."""
+    # The gate weave's patch searches go to the reader thread when it has time to spare
+    # (a frame waiting) and the frames show the model; the results are the same either way.
+    weave = [False]
+    prior = None
+
+    def ahead(fr, spare):
+        return _early(fr, job, spare and weave[0])
+
+    for i, (fr, early) in enumerate(prefetched(frames, work=ahead)):
+        if i % CHUNK == 0:   # (a video's last run may go on past CHUNK frames)
+            prior = None
+        row, prior, jpeg = _measure(fr, job, prior, early)
+        weave[0] = row["status2d"] not in ("no_model", "damaged")
+        yield fr, row, jpeg
+
+
+def _measure(frame: Frame, job: _Job, prior, early: dict | None = None):
+    """Row of raw measurements for one decoded frame, the prior for the next, and JPEG.
+    `early`: `_early`'s for this frame, where already worked out."""
     from annulus.track.side.measure import measure_side  # the image readers
     from annulus.track.top.measure import measure_top
 
@@ -80,15 +116,15 @@ def _measure(frame: Frame, job: _Job, prior):
     if img is None:
         row["status2d"] = "damaged"
         return row, None, b""
-    row["box_level"] = marks.box_level(img, job.spec.marks.timing_lamp_box_px)
-    lamp = None if job.lamp_xy is None else np.asarray(job.lamp_xy)
-    row["lamp_level"] = marks.lamp_level(img, lamp)
+    early = early or _early(frame, job, False)
+    row["box_level"], row["lamp_level"] = early["box_level"], early["lamp_level"]
     intr = job.spec.intrinsics
     if job.spec.kind == "side":
         cols, status = measure_side(img, intr.picture_columns, job.ref, intr.principal_point_px)
     else:
         cols, status, prior = measure_top(img, intr.picture_columns, prior, job.ref,
-                                          intr.principal_point_px, job.lamp_xy)
+                                          intr.principal_point_px, job.lamp_xy,
+                                          early.get("searched"))
     row.update(cols)
     row["status2d"] = status
     jpeg = b""
@@ -108,14 +144,7 @@ def _run_job(job: _Job) -> list[tuple[dict, bytes]]:
         frames = src.iter_video(job.numbers[0], None if job.to_end else job.numbers[-1] + 1)
     else:
         frames = src.iter_numbers(set(job.numbers))
-    prior = None
-    out = []
-    for i, fr in enumerate(prefetched(frames)):
-        if i % CHUNK == 0:   # a video's last run may go on past CHUNK frames
-            prior = None
-        row, prior, jpeg = _measure(fr, job, prior)
-        out.append((row, jpeg))
-    return out
+    return [(row, jpeg) for _, row, jpeg in _measured(frames, job)]
 
 
 def _release_lamp(src: FrameSource, lit: np.ndarray, guess: np.ndarray, spec: CameraSpec,
@@ -197,11 +226,7 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
         progress.add_total(len(numbers))
         progress.update(len(rows))
     if workers <= 1 or not rest:
-        prior = None
-        for i, fr in enumerate(prefetched(it)):   # decoded ahead in a reader thread
-            if i % CHUNK == 0:
-                prior = None
-            row, prior, jp = _measure(fr, job0, prior)
+        for i, (fr, row, jp) in enumerate(_measured(it, job0)):
             rows.append(row)
             jpegs.append(jp)
             if _counts(progress):

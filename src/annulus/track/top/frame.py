@@ -122,7 +122,8 @@ def _as_grey(image):
         return a, 257.0
     if np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer):
         f = a.astype(np.float32, copy=False)   # the frame source's arrays already are
-        if np.issubdtype(a.dtype, np.floating) and not math.isfinite(float(f.sum())):
+        # (OpenCV's sum: a third of numpy's pairwise one, and every frame pays it)
+        if np.issubdtype(a.dtype, np.floating) and not math.isfinite(cv2.sumElems(f)[0]):
             return None   # NaN or inf pixels (or beyond any scale): not a scan
         return f, 1.0
     return None

@@ -39,12 +39,12 @@ def _pose(cam: Camera, e: np.ndarray, radius_ft: float):
     return circle_poses(cam, ellipse_to_conic(*e), radius_ft)
 
 
-def _ellipse_normal(cam, e, sig, radius_ft, ref):
-    """Normal nearest ref from an ellipse, with a 1-sigma angle from the ellipse's sigmas.
+def _ellipse_normal(sols, e, sig, ref):
+    """Normal nearest ref among an ellipse's pose candidates `sols` (`_pose`), with a 1-sigma
+    angle from the ellipse's sigmas.
 
     The tilt from the line of sight follows b/a = cos(tilt), so
     sigma_tilt = sigma(b/a) / sin(tilt), floored where b/a is flat near zero tilt."""
-    sols = _pose(cam, e, radius_ft)
     if not sols:
         return None, None, math.inf
     c, n = min(sols, key=lambda s: _angle(s[1], ref))
@@ -57,18 +57,17 @@ def _ellipse_normal(cam, e, sig, radius_ft, ref):
     return c, n, min(s_ratio / max(math.sin(tilt), 1e-12), floor)
 
 
-def _centred(cam: Camera, sols, e, se, ei, si, r_in_ft: float):
+def _centred(cam: Camera, sols, se, inner, si):
     """The outer circle's pose candidates with their centre moved across the line of sight
     to the weighted mean of the outer and inner circles' centres (each ellipse's centre
     sigma; the range stays the outer circle's, the better measured), and the combined
-    centre's 1-sigma in px. A line along one edge (a mesh line of the net) pulls that
+    centre's 1-sigma in px. `inner`: the inner circle's pose candidates (empty without it). A line along one edge (a mesh line of the net) pulls that
     edge's centre alone; the light's offset is taken from the better-known centre."""
     s_o = math.hypot(se[0], se[1]) if np.all(np.isfinite(se[:2])) else 0.05
-    if not (np.all(np.isfinite(ei)) and ei[3] > 0 and np.all(np.isfinite(si[:2]))):
+    if not (inner and np.all(np.isfinite(si[:2]))):
         return sols, s_o
     s_i = math.hypot(si[0], si[1])
-    inner = _pose(cam, ei, r_in_ft)
-    if not inner or not s_i > 0 or not s_o > 0:
+    if not s_i > 0 or not s_o > 0:
         return sols, s_o
     w = s_o**2 / (s_o**2 + s_i**2)   # the inner centre's weight
     out = []
@@ -113,7 +112,10 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         se = np.array([r.get(s, np.nan) for s in sig_cols], float)
         ei = np.array([r[c] for c in INNER], float) if have_inner else np.full(5, np.nan)
         si = np.array([r.get(s, np.nan) for s in sig_in], float)
-        sols, s_c = _centred(cam, sols, e, se, ei, si, R_in)
+        # (each circle's two poses once: the centre and the ellipse's axis both use them)
+        inner = _pose(cam, ei, R_in) if np.all(np.isfinite(ei)) and ei[3] > 0 else []
+        outer = sols
+        sols, s_c = _centred(cam, sols, se, inner, si)
         # Pick the candidate the light agrees with (the light's axis is unambiguous).
         light = np.array([r.get("light_x_px", np.nan), r.get("light_y_px", np.nan)], float)
         nl = None
@@ -125,9 +127,9 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
         if nl is None:
             c, n0 = sols[0]  # ambiguous without the light; the ellipse estimate stays unused
         ref = nl if nl is not None else n0
-        _, ne, sne = _ellipse_normal(cam, e, se, R_out, ref)
+        _, ne, sne = _ellipse_normal(outer, e, se, ref)
         if np.all(np.isfinite(ei)) and ei[3] > 0:
-            _, ni, sni = _ellipse_normal(cam, ei, si, R_in, ref)
+            _, ni, sni = _ellipse_normal(inner, ei, si, ref)
             if ni is not None and ne is not None and np.isfinite(sni) and sni > 0:
                 w1, w2 = 1 / sne**2, 1 / sni**2
                 ne = (w1 * ne + w2 * ni) / np.linalg.norm(w1 * ne + w2 * ni)
