@@ -52,7 +52,7 @@ def _overlap(stamps: np.ndarray, e: float, period: float, pulse: float) -> np.nd
         for dj in (-1.0, 0.0, 1.0):  # exposures are shorter than the period
             p0 = (j0 + dj) * period
             v = min(b, p0 + pulse) - max(a, p0)
-            ov[i] += 0.0 if v < 0.0 else v   # (NaN stays NaN)
+            ov[i] += 0.0 if v < 0.0 else v   # noqa: FURB136 - NaN stays NaN
     return ov
 
 
