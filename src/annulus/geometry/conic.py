@@ -58,17 +58,22 @@ def conic_to_ellipse(C: np.ndarray) -> tuple[float, float, float, float, float]:
     return float(ctr[0]), float(ctr[1]), float(ax[i]), float(ax[1 - i]), theta
 
 
-def ellipse_to_conic(cx: float, cy: float, a: float, b: float, theta_deg: float) -> np.ndarray:
-    t = math.radians(theta_deg)
-    ct, st = math.cos(t), math.sin(t)
-    R = np.array([[ct, -st], [st, ct]])
-    M = R @ np.diag([1 / a**2, 1 / b**2]) @ R.T
-    c = np.array([cx, cy])
-    C = np.zeros((3, 3))
-    C[:2, :2] = M
-    C[:2, 2] = C[2, :2] = -M @ c
-    C[2, 2] = c @ M @ c - 1.0
-    return C / np.linalg.norm(C)
+def ellipse_to_conic(cx, cy, a, b, theta_deg) -> np.ndarray:
+    """The normalised conic (3, 3) of an ellipse, or (N, 3, 3) of N given as arrays."""
+    cx, cy, a, b, theta_deg = np.broadcast_arrays(*(np.asarray(v, float)
+                                                    for v in (cx, cy, a, b, theta_deg)))
+    t = np.radians(theta_deg)
+    ct, st = np.cos(t), np.sin(t)
+    ia, ib = 1 / a**2, 1 / b**2
+    # M = R diag(1/a², 1/b²) R^T, R the rotation by theta
+    m00 = ct * ct * ia + st * st * ib
+    m01 = ct * st * (ia - ib)
+    m11 = st * st * ia + ct * ct * ib
+    d0, d1 = -(m00 * cx + m01 * cy), -(m01 * cx + m11 * cy)
+    f = cx * (m00 * cx + m01 * cy) + cy * (m01 * cx + m11 * cy) - 1.0
+    C = np.stack([np.stack([m00, m01, d0], -1), np.stack([m01, m11, d1], -1),
+                  np.stack([d0, d1, f], -1)], -2)
+    return C / np.linalg.norm(C, axis=(-2, -1), keepdims=True)
 
 
 def ellipse_points(cx, cy, a, b, theta_deg, n: int = 64) -> np.ndarray:

@@ -30,53 +30,41 @@ ELLIPSE = ("cx_px", "cy_px", "a_px", "b_px", "theta_deg")
 INNER = tuple("in_" + c for c in ELLIPSE)
 
 
-def _angle(u: np.ndarray, v: np.ndarray) -> float:
-    c = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
-    return math.acos(max(-1.0, min(1.0, c)))
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.sum(u * v, axis=-1)
 
 
-def _pose(cam: Camera, e: np.ndarray, radius_ft: float):
-    return circle_poses(cam, ellipse_to_conic(*e), radius_ft)
+def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between unit vectors along the last axis (NaN where either is NaN)."""
+    return np.arccos(np.clip(_dot(u, v), -1.0, 1.0))
 
 
-def _ellipse_normal(sols, e, sig, ref):
-    """Normal nearest ref among an ellipse's pose candidates `sols` (`_pose`), with a 1-sigma
-    angle from the ellipse's sigmas.
-
-    The tilt from the line of sight follows b/a = cos(tilt), so
-    sigma_tilt = sigma(b/a) / sin(tilt), floored where b/a is flat near zero tilt."""
-    if not sols:
-        return None, None, math.inf
-    c, n = min(sols, key=lambda s: _angle(s[1], ref))
-    a, b = e[2], e[3]
-    sa = sig[2] if np.isfinite(sig[2]) else 0.05
-    sb = sig[3] if np.isfinite(sig[3]) else 0.05
-    s_ratio = math.hypot(sb / a, b * sa / a**2)
-    tilt = math.acos(min(1.0, b / a))
-    floor = math.sqrt(2.0 * s_ratio)
-    return c, n, min(s_ratio / max(math.sin(tilt), 1e-12), floor)
+def _nearest(cands: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Index (0 or 1) of the candidate (N, 2, 3) whose direction is nearest ref (N, 3): the
+    first on a tie, and the second only where the first is no direction."""
+    a = _angle(cands, ref[:, None, :])
+    return (np.isnan(a[:, 0]) | (a[:, 1] < a[:, 0])).astype(int)
 
 
-def _centred(cam: Camera, sols, se, inner, si):
-    """The outer circle's pose candidates with their centre moved across the line of sight
-    to the weighted mean of the outer and inner circles' centres (each ellipse's centre
-    sigma; the range stays the outer circle's, the better measured), and the combined
-    centre's 1-sigma in px. `inner`: the inner circle's pose candidates (empty without it). A line along one edge (a mesh line of the net) pulls that
-    edge's centre alone; the light's offset is taken from the better-known centre."""
-    s_o = math.hypot(se[0], se[1]) if np.all(np.isfinite(se[:2])) else 0.05
-    if not (inner and np.all(np.isfinite(si[:2]))):
-        return sols, s_o
-    s_i = math.hypot(si[0], si[1])
-    if not s_i > 0 or not s_o > 0:
-        return sols, s_o
-    w = s_o**2 / (s_o**2 + s_i**2)   # the inner centre's weight
-    out = []
-    for c, n in sols:
-        ci = min(inner, key=lambda x: _angle(x[1], n))[0]
-        los = (c - cam.C) / np.linalg.norm(c - cam.C)
-        d = ci - c
-        out.append((c + w * (d - (d @ los) * los), n))
-    return out, s_o * s_i / math.hypot(s_o, s_i)
+def _pick(cands: np.ndarray, k: np.ndarray) -> np.ndarray:
+    return cands[np.arange(len(k)), k]
+
+
+def _ellipse_sigma(e: np.ndarray, sig: np.ndarray) -> np.ndarray:
+    """1-sigma angle of the circle's normal from an ellipse's sigmas (N, 5). The tilt from
+    the line of sight follows b/a = cos(tilt), so sigma_tilt = sigma(b/a) / sin(tilt),
+    floored where b/a is flat near zero tilt."""
+    a, b = e[:, 2], e[:, 3]
+    sa = np.where(np.isfinite(sig[:, 2]), sig[:, 2], 0.05)
+    sb = np.where(np.isfinite(sig[:, 3]), sig[:, 3], 0.05)
+    s_ratio = np.hypot(sb / a, b * sa / a**2)
+    tilt = np.arccos(np.minimum(1.0, b / a))
+    return np.minimum(s_ratio / np.maximum(np.sin(tilt), 1e-12), np.sqrt(2.0 * s_ratio))
+
+
+def _columns(meas: pd.DataFrame, names, default=np.nan) -> np.ndarray:
+    return np.column_stack([meas[c].to_numpy(float) if c in meas
+                            else np.full(len(meas), default) for c in names])
 
 
 def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFrame:
@@ -88,81 +76,88 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     ellipse's centre), sig_base_px (its 1-sigma from the edge fits, per axis), ft_per_px
     (across the line of sight at the base's range), sig_range_ft (from the outer ellipse's
     size) and los_lateral (the horizontal part of the unit line of sight, which turns a range
-    error into a lateral one).
+    error into a lateral one). All frames at once: each step below is one array operation.
     """
     R_out = WORLD.annulus_outer_radius_in * IN_FT
     R_in = WORLD.annulus_inner_radius_in * IN_FT
     L = model.light_depth_in * IN_FT
     n = len(meas)
-    out = {k: np.full(n, np.nan) for k in (
-        "base_x_ft", "base_y_ft", "base_z_ft", "range_ft", "nl_x", "nl_y", "nl_z", "ne_x",
-        "ne_y", "ne_z", "sig_nl_rad", "sig_ne_rad", "yb_x", "yb_y", "yb_z", "base_u_px",
-        "base_v_px", "sig_base_px", "ft_per_px", "sig_range_ft", "los_lateral")}
-    sig_cols = ["sig_" + c for c in ELLIPSE]
-    sig_in = ["sig_in_" + c for c in ELLIPSE]
-    have_inner = all(c in meas for c in INNER)
-    for i, row in enumerate(meas.itertuples(index=False)):
-        r = row._asdict()
-        e = np.array([r[c] for c in ELLIPSE], float)
-        if not np.all(np.isfinite(e)) or e[3] <= 0:
-            continue
-        sols = _pose(cam, e, R_out)
-        if not sols:
-            continue
-        se = np.array([r.get(s, np.nan) for s in sig_cols], float)
-        ei = np.array([r[c] for c in INNER], float) if have_inner else np.full(5, np.nan)
-        si = np.array([r.get(s, np.nan) for s in sig_in], float)
-        # (each circle's two poses once: the centre and the ellipse's axis both use them)
-        inner = _pose(cam, ei, R_in) if np.all(np.isfinite(ei)) and ei[3] > 0 else []
-        outer = sols
-        sols, s_c = _centred(cam, sols, se, inner, si)
-        # Pick the candidate the light agrees with (the light's axis is unambiguous).
-        light = np.array([r.get("light_x_px", np.nan), r.get("light_y_px", np.nan)], float)
-        nl = None
-        if np.all(np.isfinite(light)):
-            cands = [(c, nn, light_axis(cam, c, light, L)) for c, nn in sols]
-            cands = [x for x in cands if x[2] is not None]
-            if cands:
-                c, n0, nl = min(cands, key=lambda x: _angle(x[1], x[2]))
-        if nl is None:
-            c, n0 = sols[0]  # ambiguous without the light; the ellipse estimate stays unused
-        ref = nl if nl is not None else n0
-        _, ne, sne = _ellipse_normal(outer, e, se, ref)
-        if np.all(np.isfinite(ei)) and ei[3] > 0:
-            _, ni, sni = _ellipse_normal(inner, ei, si, ref)
-            if ni is not None and ne is not None and np.isfinite(sni) and sni > 0:
-                w1, w2 = 1 / sne**2, 1 / sni**2
-                ne = (w1 * ne + w2 * ni) / np.linalg.norm(w1 * ne + w2 * ni)
-                sne = 1 / math.sqrt(w1 + w2)
-        rng = float(np.linalg.norm(c - cam.C))
-        out["base_x_ft"][i], out["base_y_ft"][i], out["base_z_ft"][i] = c
-        out["range_ft"][i] = rng
-        out["base_u_px"][i], out["base_v_px"][i] = cam.project(c)
-        out["sig_base_px"][i] = s_c / math.sqrt(2.0)
-        out["ft_per_px"][i] = rng / cam.f_px
-        sa = se[2] if np.isfinite(se[2]) else 0.05
-        out["sig_range_ft"][i] = rng * sa / e[2]
-        out["los_lateral"][i] = math.hypot(*(c - cam.C)[:2]) / rng
-        if nl is not None:
-            out["nl_x"][i], out["nl_y"][i], out["nl_z"][i] = nl
-            sl = math.hypot(r.get("sig_light_px", 0.05), s_c)
-            out["sig_nl_rad"][i] = sl * rng / (cam.f_px * L)
-        if ne is not None:
-            out["ne_x"][i], out["ne_y"][i], out["ne_z"][i] = ne
-            out["sig_ne_rad"][i] = sne
-        fid = r.get("fid_deg", np.nan)
-        axis = nl if nl is not None else ne
-        if np.isfinite(fid) and axis is not None:
-            c_img = cam.project(c)
-            step = 0.5 * e[2] * np.array([math.cos(math.radians(fid)),
-                                          math.sin(math.radians(fid))])
-            P = plane_point(cam, c_img + step, c, axis)
-            if P is not None:
-                y = P - c
-                y -= (y @ axis) * axis
-                y /= np.linalg.norm(y)
-                out["yb_x"][i], out["yb_y"][i], out["yb_z"][i] = y
-    return meas.assign(**out)
+    nan3 = np.full((n, 3), np.nan)
+    e = _columns(meas, ELLIPSE)
+    se = _columns(meas, ["sig_" + c for c in ELLIPSE])
+    ei = _columns(meas, INNER)
+    si = _columns(meas, ["sig_in_" + c for c in ELLIPSE])
+    light = _columns(meas, ("light_x_px", "light_y_px"))
+    sig_light = _columns(meas, ("sig_light_px",), 0.05)[:, 0]
+    fid = _columns(meas, ("fid_deg",))[:, 0]
+
+    def poses(el, radius):
+        ok = np.all(np.isfinite(el), axis=1) & (el[:, 3] > 0)
+        c, nn, fine = circle_poses(cam, ellipse_to_conic(*np.where(ok[:, None], el, np.nan).T),
+                                   radius)
+        return c, nn, ok & fine
+
+    # each circle's two poses: the outer gives the centre and range; the light, which sits
+    # on the axis, tells its two candidate normals apart
+    co, no, have = poses(e, R_out)
+    ci, ni, have_in = poses(ei, R_in)
+    # The centre moved across the line of sight to the weighted mean of the outer and inner
+    # circles' centres (each ellipse's centre sigma; the range stays the outer circle's,
+    # the better measured). A line along one edge (a mesh line of the net) pulls that
+    # edge's centre alone; the light's offset is taken from the better-known centre.
+    s_o = np.where(np.all(np.isfinite(se[:, :2]), axis=1), np.hypot(se[:, 0], se[:, 1]), 0.05)
+    s_i = np.hypot(si[:, 0], si[:, 1])
+    mix = have_in & np.all(np.isfinite(si[:, :2]), axis=1) & (s_i > 0) & (s_o > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(mix, s_o**2 / (s_o**2 + s_i**2), 0.0)
+        s_c = np.where(mix, s_o * s_i / np.hypot(s_o, s_i), s_o)
+    for j in range(2):
+        cij = _pick(ci, _nearest(ni, no[:, j]))
+        los = co[:, j] - cam.C
+        los = los / np.linalg.norm(los, axis=1, keepdims=True)
+        d = cij - co[:, j]
+        moved = co[:, j] + w[:, None] * (d - _dot(d, los)[:, None] * los)
+        co[:, j] = np.where(mix[:, None], moved, co[:, j])
+    # the candidate the light agrees with (the light's axis is unambiguous); without the
+    # light, the first, and the ellipse estimate stays unused
+    nl2 = light_axis(cam, co, np.where(np.all(np.isfinite(light), axis=1)[:, None], light,
+                                       np.nan)[:, None, :], L)
+    a_l = _angle(no, nl2)
+    has_l = np.isfinite(a_l).any(axis=1)
+    k = np.where(has_l, (np.isnan(a_l[:, 0]) | (a_l[:, 1] < a_l[:, 0])).astype(int), 0)
+    c, n0 = _pick(co, k), _pick(no, k)
+    nl = np.where(has_l[:, None], _pick(nl2, k), np.nan)
+    ref = np.where(has_l[:, None], nl, n0)
+    # the axis from the ellipses' shapes: each circle's normal nearest ref, weighted by
+    # its sigma
+    ne, sne = _pick(no, _nearest(no, ref)), _ellipse_sigma(e, se)
+    ni_, sni = _pick(ni, _nearest(ni, ref)), _ellipse_sigma(ei, si)
+    both = have_in & np.isfinite(sni) & (sni > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w1, w2 = 1 / sne**2, 1 / sni**2
+        comb = w1[:, None] * ne + w2[:, None] * ni_
+        ne = np.where(both[:, None], comb / np.linalg.norm(comb, axis=1, keepdims=True), ne)
+        sne = np.where(both, 1 / np.sqrt(w1 + w2), sne)
+    ne = np.where(have[:, None], ne, np.nan)
+    rng = np.linalg.norm(c - cam.C, axis=1)
+    uv = cam.project(c)
+    sa = np.where(np.isfinite(se[:, 2]), se[:, 2], 0.05)
+    # the fiducial's image direction carried onto the base plane gives y_b
+    axis = np.where(has_l[:, None], nl, ne)
+    step = 0.5 * e[:, 2:3] * np.column_stack([np.cos(np.radians(fid)), np.sin(np.radians(fid))])
+    y = plane_point(cam, uv + step, c, axis) - c
+    y = y - _dot(y, axis)[:, None] * axis
+    y = y / np.linalg.norm(y, axis=1, keepdims=True)
+    out = {"base_x_ft": c[:, 0], "base_y_ft": c[:, 1], "base_z_ft": c[:, 2], "range_ft": rng,
+           "nl_x": nl[:, 0], "nl_y": nl[:, 1], "nl_z": nl[:, 2],
+           "ne_x": ne[:, 0], "ne_y": ne[:, 1], "ne_z": ne[:, 2],
+           "sig_nl_rad": np.where(has_l, np.hypot(sig_light, s_c) * rng / (cam.f_px * L),
+                                  np.nan),
+           "sig_ne_rad": sne, "yb_x": y[:, 0], "yb_y": y[:, 1], "yb_z": y[:, 2],
+           "base_u_px": uv[:, 0], "base_v_px": uv[:, 1], "sig_base_px": s_c / math.sqrt(2.0),
+           "ft_per_px": rng / cam.f_px, "sig_range_ft": rng * sa / e[:, 2],
+           "los_lateral": np.hypot(*(c - cam.C)[:, :2].T) / rng}
+    return meas.assign(**{k: np.where(have, v, np.nan) for k, v in out.items()})
 
 
 def _smooth_derivative(t: np.ndarray, x: np.ndarray, window_s: float, order: int = 3
