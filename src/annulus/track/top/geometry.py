@@ -81,8 +81,6 @@ def frame_attitude(meas: pd.DataFrame, cam: Camera, model: Model) -> pd.DataFram
     R_out = WORLD.annulus_outer_radius_in * IN_FT
     R_in = WORLD.annulus_inner_radius_in * IN_FT
     L = model.light_depth_in * IN_FT
-    n = len(meas)
-    nan3 = np.full((n, 3), np.nan)
     e = _columns(meas, ELLIPSE)
     se = _columns(meas, ["sig_" + c for c in ELLIPSE])
     ei = _columns(meas, INNER)
