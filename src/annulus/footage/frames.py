@@ -112,6 +112,12 @@ def prefetched(frames: Iterator[Frame], depth: int = 3, work=None) -> Iterator:
     # it would wait most of a frame's measurement for it
     switch = sys.getswitchinterval()
     sys.setswitchinterval(min(switch, SWITCH_S))
+    # OpenCV's own pool splits a blur or a warp over the cores, and its workers wait for
+    # the next job awake: beside the reader thread they take the core it needs (tracking
+    # 10 % slower, a core-second more CPU on 300 frames); these two threads are the
+    # parallelism here
+    cv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
     t.start()
     try:
         while True:
@@ -125,6 +131,7 @@ def prefetched(frames: Iterator[Frame], depth: int = 3, work=None) -> Iterator:
         stop.set()
         t.join()
         sys.setswitchinterval(switch)
+        cv2.setNumThreads(cv_threads)
 
 
 class FrameSource:
