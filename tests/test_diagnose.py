@@ -173,6 +173,26 @@ def test_a_forcing_that_drags_c_malpha_is_found_with_a_trim():
 
 
 @pytest.mark.slow
+def test_a_nonlinear_damping_beside_a_nonlinear_static_moment():
+    """model1 at 2.61 rps, damping that settles at 13.6 deg beside a static moment 22 % off
+    linear at 15 deg: alone the damping gains delta BIC 7 and a forcing 27, and the greedy
+    order named forcing + static (C_dyn -0.50 +- 0.06 for -0.14); the pair static + damping
+    reaches the noise floor."""
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    pair = ("nonlinear_damping", "nonlinear_static")
+    fracs = tuple(float(x) for x in np.random.default_rng(53001).uniform(0, 1, 2))
+    inp, truth = hidden_effects_drop(pair, fracs, 53001, off_table=True)
+    d = diagnose(inp)
+    assert set(d.named_causes) == set(pair), d.evidence
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+    lc = truth["all_params"]["nonlinear_damping"]["limit_cycle_deg"]
+    assert abs(d.to_json()["extended"]["params"]["nonlinear_damping"]["limit_cycle_deg"]
+               / lc - 1) < 0.05
+
+
+@pytest.mark.slow
 def test_a_large_light_line_and_a_camera_tilt():
     """model1 at 2.61 rps, a 3.5-deg light line and a camera tilted 0.64 deg: the drop's path
     weight, balanced against a yaw that still held the line, had swamped the first fit of the

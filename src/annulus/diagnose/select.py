@@ -26,6 +26,9 @@ channel); where the data cannot, the step says "not separable" with both candida
 A second cause must also be of a size WORLD.md gives the effect (within `SIZE_SLACK` of its
 range): on rendered footage the one-cause model leaves the film's small systematic errors,
 which a second extension at a tenth of its size absorbs with a large ΔBIC.
+The greedy order (the best single first) can miss a pair whose causes each explain little
+alone, so the next candidates of the first round are also tried first, each with its own
+second; the choice that gains at least `BIC_MIN` more over the baseline wins (`_best_pair`).
 At most `MAX_CAUSES` are named; otherwise the cause is ``none``.
 """
 
@@ -65,6 +68,8 @@ K1_MIN_DEG = 1.0      # WORLD.md's nutation: K1 of 2-6 deg at 2 s; the release's
 MAX_CAUSES = 2
 FLOOR_SECOND = 1.1    # one-cause RMS over the noise floor below which no second motion cause
 SIZE_SLACK = 2.0      # a second cause's size within [lo / SLACK, hi * SLACK] of WORLD.md's
+SWAP_TRIES = 2        # runners-up of the first round also tried as the first cause
+PICK_TRIES = 3        # candidates down the ranking whose held-out check is tried
 COSTLY = ("periodic_forcing", "nonlinear_static", "nonlinear_damping", "mass_asymmetry")
 LINE = ("line_x_deg", "line_y_deg")
 # pairs of effects with one signature in ξ (docs/diagnosis.md)
@@ -382,17 +387,26 @@ def _in_range(c: Candidate) -> bool:
         par.lo / SIZE_SLACK <= abs(v) <= par.hi * SIZE_SLACK
 
 
-def _pick(inp, cands: list[Candidate], ref_of, pool, sized: bool = False
-          ) -> tuple[Candidate | None, dict]:
-    """The best candidate if it passes both tests (ΔBIC, held out), and its check; with
-    `sized` only candidates of a size in WORLD.md's range are weighed."""
+def _pick(inp, cands: list[Candidate], ref_of, pool, sized: bool = False,
+          checked: dict | None = None) -> tuple[Candidate | None, dict]:
+    """The best candidate that passes both tests (ΔBIC, held out), and its check; with
+    `sized` only candidates of a size in WORLD.md's range are weighed. Down the ranking, up
+    to `PICK_TRIES` of them: a candidate that gains the most by standing in for another
+    (a light's line in ξ for a trim, which light minus ellipse then disowns) fails its
+    check, and the one it stood in for is next. Without one, the top one's check.
+    `checked`: held-out checks by effect, filled in as they are made."""
     if sized:
         cands = [c for c in cands if _in_range(c)]
-    if not cands or cands[0].delta_bic < BIC_MIN:
-        return None, {}
-    c = cands[0]
-    held = _held_out(inp, ref_of(c), c, pool)
-    return (c if held["ratio"] < HELD_MAX else None), held
+    checked = {} if checked is None else checked
+    first = {}
+    for c in [c for c in cands if c.delta_bic >= BIC_MIN][:PICK_TRIES]:
+        if c.effect not in checked:
+            checked[c.effect] = _held_out(inp, ref_of(c), c, pool)
+        held = checked[c.effect]
+        first = first or held
+        if held["ratio"] < HELD_MAX:
+            return c, held
+    return None, first
 
 
 def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
@@ -424,39 +438,15 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     if nut is not None:
         cands.append(nut)
     cands.sort(key=lambda c: -c.delta_bic)
-    c1, held = _pick(inp, cands, lambda c: base, pool)
+    checked: dict = {}
+    c1, held = _pick(inp, cands, lambda c: base, pool, checked=checked)
     steps: list[Step] = []
     second: list[Candidate] = []
     if c1 is not None:
-        steps.append(Step(c1, base, held, _separable(c1, cands)))
-        rest, m1, inp2, line = _second_round(inp, c1, base, cands, side, pool)
-        refs2 = {c.effect: m1 for c in rest}
-        floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
-        # a one-cause model already at the noise floor leaves nothing in the motion for a
-        # second cause to explain: only a side channel's evidence can name one then
-        at_floor = m1.rms_deg <= FLOOR_SECOND * floor
-        # (the release coning's nutation is weighed within the one-cause model itself)
-        pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel == "xi")]
-        c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool, sized=True)
-        if line is not None:   # back to models of the drop with the light's line
-            rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
-            c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
-            m1 = _with_light(m1, line)
-        second = rest
-        if c2 is not None:
-            steps.append(Step(c2, m1, held2, _separable(c2, rest)))
-        elif at_floor and rest and rest[0].delta_bic >= BIC_MIN and pool2[:1] != rest[:1]:
-            notes.append(f"second candidate {rest[0].effect} (delta BIC "
-                         f"{rest[0].delta_bic:.1f}) not named: the one-cause model is at the "
-                         f"noise floor ({m1.rms_deg / floor:.2f} of it)")
-        elif rest and rest[0].delta_bic >= BIC_MIN and not _in_range(rest[0]):
-            notes.append(f"second candidate {rest[0].effect} (delta BIC "
-                         f"{rest[0].delta_bic:.1f} over {c1.effect}) not named: its size "
-                         f"({_size_text(rest[0])}) is outside WORLD.md's range for it")
-        elif rest and rest[0].delta_bic >= BIC_MIN:
-            notes.append(f"second candidate {rest[0].effect} (delta BIC "
-                         f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
-                         f"check (ratio {held2.get('ratio', math.nan):.2f})")
+        steps, second, more = _best_pair(inp, base, cands, side, pool,
+                                         _causes_from(inp, base, c1, held, cands, side, pool),
+                                         checked)
+        notes += more
     named = tuple(s.cause.effect for s in steps)
     base = refine(inp, base)
     shown = base
@@ -496,6 +486,76 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                f"{lc['amplitude_deg_6dof']:.1f} deg).")
     return Diagnosis(first, shown, ext_c, tuple(cands), floor, held, res, ev, inp,
                      named, tuple(steps), tuple(second), rel, lc, tuple(notes), _aero(inp, base))
+
+
+def _causes_from(inp: DiagnosisInput, base: XiFit, c1: Candidate, held: dict,
+                 cands: list[Candidate], side: dict, pool
+                 ) -> tuple[list[Step], list[Candidate], list[str]]:
+    """The steps with `c1` named first (it passed both tests against the baseline) and a
+    second cause on top of it where one passes them against the one-cause model; the
+    second round's candidates; notes on a second candidate not named."""
+    d = inp.data
+    notes: list[str] = []
+    steps = [Step(c1, base, held, _separable(c1, cands))]
+    rest, m1, inp2, line = _second_round(inp, c1, base, cands, side, pool)
+    refs2 = {c.effect: m1 for c in rest}
+    floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
+    # a one-cause model already at the noise floor leaves nothing in the motion for a
+    # second cause to explain: only a side channel's evidence can name one then
+    at_floor = m1.rms_deg <= FLOOR_SECOND * floor
+    # (the release coning's nutation is weighed within the one-cause model itself)
+    pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel == "xi")]
+    c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool, sized=True)
+    if line is not None:   # back to models of the drop with the light's line
+        rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
+        c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
+        m1 = _with_light(m1, line)
+    second = rest
+    if c2 is not None:
+        steps.append(Step(c2, m1, held2, _separable(c2, rest)))
+    elif at_floor and rest and rest[0].delta_bic >= BIC_MIN and pool2[:1] != rest[:1]:
+        notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                     f"{rest[0].delta_bic:.1f}) not named: the one-cause model is at the "
+                     f"noise floor ({m1.rms_deg / floor:.2f} of it)")
+    elif rest and rest[0].delta_bic >= BIC_MIN and not _in_range(rest[0]):
+        notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                     f"{rest[0].delta_bic:.1f} over {c1.effect}) not named: its size "
+                     f"({_size_text(rest[0])}) is outside WORLD.md's range for it")
+    elif rest and rest[0].delta_bic >= BIC_MIN:
+        notes.append(f"second candidate {rest[0].effect} (delta BIC "
+                     f"{rest[0].delta_bic:.1f} over {c1.effect}) fails the held-out "
+                     f"check (ratio {held2.get('ratio', math.nan):.2f})")
+    return steps, second, notes
+
+
+def _best_pair(inp: DiagnosisInput, base: XiFit, cands: list[Candidate], side: dict, pool,
+               greedy: tuple[list[Step], list[Candidate], list[str]], checked: dict):
+    """The greedy choice (the best candidate first, the best on top of it second) misses a
+    pair whose causes each explain little alone: beside a nonlinear static moment, a
+    nonlinear damping gains ΔBIC 7 alone and a forcing 27, which then stands in for it
+    (the pair forcing + static gains 50, static + damping 750 and reaches the noise floor).
+    So each of the next `SWAP_TRIES` candidates of the first round that passes both tests
+    against the baseline is also tried first, with its own second; a choice that gains at
+    least `BIC_MIN` more over the baseline (its steps' ΔBIC summed) than the greedy one
+    replaces it: the difference is itself the evidence for the other model. `checked`:
+    the first round's held-out checks by effect (`_pick`)."""
+    best = greedy
+    c1 = greedy[0][0].cause
+    alts = [c for c in cands if c.effect != c1.effect and c.delta_bic >= BIC_MIN]
+    for a in alts[:SWAP_TRIES]:
+        if a.effect not in checked:
+            checked[a.effect] = _held_out(inp, base, a, pool)
+        held = checked[a.effect]
+        if not held["ratio"] < HELD_MAX:
+            continue
+        trial = _causes_from(inp, base, a, held, cands, side, pool)
+        if _gain_of(trial[0]) >= _gain_of(best[0]) + BIC_MIN:
+            best = trial
+    return best
+
+
+def _gain_of(steps: list[Step]) -> float:
+    return float(sum(s.cause.delta_bic for s in steps))
 
 
 def _aero(inp: DiagnosisInput, base: XiFit) -> dict:
