@@ -92,6 +92,8 @@ def _scan(inp: DiagnosisInput, th: dict[str, float], resid: np.ndarray, ext
         A = np.vstack([G.real, G.imag])
         b = (d.xi_deg - x0) / d.sigma_deg
         y = np.concatenate([b.real, b.imag])
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(y))):
+            continue   # a diverged response: LAPACK would only complain of it
         c, *_ = np.linalg.lstsq(A, y, rcond=None)
         chi2 = float(np.sum((y - A @ c) ** 2))
         if np.isfinite(chi2) and chi2 < best[0]:
