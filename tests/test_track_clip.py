@@ -91,3 +91,32 @@ def test_accuracy_with_every_defect_at_its_largest(max_clip, cam, limit):
 def test_far_range_accuracy_with_every_defect_at_its_largest(far_clip, cam, limit):
     out, d = far_clip
     _check(out, d, cam, limit)
+
+
+@pytest.mark.parametrize("spare", [True, False])
+def test_reader_thread_work_leaves_the_table_as_it_is(random_clip, monkeypatch, spare):
+    """The reader thread takes a frame's weave searches and mark levels only when it has
+    time to spare, which depends on the machine's load: with it always taking them, and
+    never, the raw table is the same to the bit."""
+    import annulus.footage.frames as frames
+    from annulus.track import run
+
+    out, _ = random_clip
+    clip = out / "clips" / "mitchel10"
+    spec = read_sidecar(clip)
+    threaded = frames.prefetched
+    calls = []
+
+    def forced(it, depth=3, work=None):
+        def w(fr, _spare):
+            calls.append(fr.number)
+            return work(fr, spare)
+        return threaded(it, depth, w if work else None)
+
+    monkeypatch.setattr(run, "prefetched", forced)
+    raw, _ = run.read_clip(clip, spec, workers=1, progress=False)
+    monkeypatch.setattr(run, "prefetched", threaded)
+    plain, _ = run.read_clip(clip, spec, workers=1, progress=False)
+    assert len(calls) == len(raw) - 1   # every frame but the first (read before the loop)
+    pd.testing.assert_frame_equal(raw, plain)
+    assert np.isfinite(raw.weave_dx_px).sum() >= 40
