@@ -98,7 +98,7 @@ def test_reader_thread_work_leaves_the_table_as_it_is(random_clip, monkeypatch, 
     """The reader thread takes a frame's weave searches and mark levels only when it has
     time to spare, which depends on the machine's load: with it always taking them, and
     never, the raw table is the same to the bit."""
-    import annulus.footage.frames as frames
+    from annulus.footage import frames
     from annulus.track import run
 
     out, _ = random_clip
