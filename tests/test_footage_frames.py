@@ -149,3 +149,24 @@ def test_prefetched_frames_same_order_errors_raised_reader_stopped(tmp_path):
     assert next(gen).number == 1
     gen.close()   # the reader ends with it, not left decoding
     assert not any(t.name == "frame-reader" for t in threading.enumerate())
+
+
+def test_prefetched_work_runs_in_the_reader_and_pairs_each_frame(tmp_path):
+    import threading
+
+    from annulus.footage.frames import prefetched
+
+    for k in range(1, 7):
+        cv2.imwrite(str(tmp_path / f"frame_{k:06d}.png"), _img(10 * k))
+    threads = cv2.getNumThreads()
+    where = set()
+
+    def work(fr, spare):
+        where.add(threading.current_thread().name)
+        assert isinstance(spare, bool)
+        return 2 * fr.number
+
+    got = [(f.number, x) for f, x in prefetched(iter(FrameSource(tmp_path)), 2, work)]
+    assert got == [(k, 2 * k) for k in range(1, 7)]
+    assert where == {"frame-reader"}
+    assert cv2.getNumThreads() == threads   # OpenCV's own pool back as it was
