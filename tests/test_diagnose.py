@@ -151,25 +151,32 @@ def test_two_hidden_effects_are_named(pair, tmp_path):
         assert abs(got / want - 1) <= 0.25, (e, got, want)
 
 
+def _benchmark_pair(pair, seed):
+    """The drop of `pair` at `seed` as `benchmarks/diagnosis_confusion.py --pairs
+    --off-table` makes it, diagnosed: both causes named, the final C_dyn within 0.01 and
+    2.5 sigma of the truth."""
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    fracs = tuple(float(x) for x in np.random.default_rng(seed).uniform(0, 1, 2))
+    inp, truth = hidden_effects_drop(pair, fracs, seed, off_table=True)
+    d = diagnose(inp)
+    assert set(d.named_causes) == set(pair), d.evidence
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+    return d, truth
+
+
 @pytest.mark.slow
 def test_a_forcing_that_drags_c_malpha_is_found_with_a_trim():
     """cone70 at 1.3 rps, a 2.2-deg trim and a forcing at 0.51 Hz near its precession: the
     unforced fit drags C_malpha 60% from the truth and puts its precession at 0.34 Hz; a
     forcing scanned about that fit alone started at 0.33 Hz and left the trim unseen."""
-    from annulus.diagnose.synthetic import hidden_effects_drop
-
-    pair = ("aero_trim", "periodic_forcing")
-    fracs = tuple(float(x) for x in np.random.default_rng(52200).uniform(0, 1, 2))
-    inp, truth = hidden_effects_drop(pair, fracs, 52200, off_table=True)
-    d = diagnose(inp)
-    assert set(d.named_causes) == set(pair), d.evidence
+    d, truth = _benchmark_pair(("aero_trim", "periodic_forcing"), 52200)
     j = d.to_json()
     f = j["extended"]["params"]["periodic_forcing"]
     assert abs(f["freq_hz"] - truth["all_params"]["periodic_forcing"]["freq_hz"]) < 0.01
     trim = truth["all_params"]["aero_trim"]["trim_deg"]
     assert abs(j["extended"]["params"]["aero_trim"]["trim_deg"] / trim - 1) < 0.05
-    cdyn, sig = d.extended.fit.cdyn
-    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
 
 
 @pytest.mark.slow
@@ -178,15 +185,7 @@ def test_a_nonlinear_damping_beside_a_nonlinear_static_moment():
     linear at 15 deg: alone the damping gains delta BIC 7 and a forcing 27, and the greedy
     order named forcing + static (C_dyn -0.50 +- 0.06 for -0.14); the pair static + damping
     reaches the noise floor."""
-    from annulus.diagnose.synthetic import hidden_effects_drop
-
-    pair = ("nonlinear_damping", "nonlinear_static")
-    fracs = tuple(float(x) for x in np.random.default_rng(53001).uniform(0, 1, 2))
-    inp, truth = hidden_effects_drop(pair, fracs, 53001, off_table=True)
-    d = diagnose(inp)
-    assert set(d.named_causes) == set(pair), d.evidence
-    cdyn, sig = d.extended.fit.cdyn
-    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+    d, truth = _benchmark_pair(("nonlinear_damping", "nonlinear_static"), 53001)
     lc = truth["all_params"]["nonlinear_damping"]["limit_cycle_deg"]
     assert abs(d.to_json()["extended"]["params"]["nonlinear_damping"]["limit_cycle_deg"]
                / lc - 1) < 0.05
@@ -197,15 +196,7 @@ def test_a_large_light_line_and_a_camera_tilt():
     """model1 at 2.61 rps, a 3.5-deg light line and a camera tilted 0.64 deg: the drop's path
     weight, balanced against a yaw that still held the line, had swamped the first fit of the
     drop without it (C_dyn +0.78, 52 deg RMS) and crashed the diagnosis."""
-    from annulus.diagnose.synthetic import hidden_effects_drop
-
-    pair = ("light_offset", "camera_pose_error")
-    fracs = tuple(float(x) for x in np.random.default_rng(51602).uniform(0, 1, 2))
-    inp, truth = hidden_effects_drop(pair, fracs, 51602, off_table=True)
-    d = diagnose(inp)
-    assert set(d.named_causes) == set(pair), d.evidence
-    cdyn, sig = d.extended.fit.cdyn
-    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+    _benchmark_pair(("light_offset", "camera_pose_error"), 51602)
 
 
 @pytest.mark.slow
