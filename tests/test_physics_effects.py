@@ -160,3 +160,11 @@ def test_unknown_effect_parameter_is_an_error():
         resolve_params("roll_decay", {"speed": 1.0})
     with pytest.raises(InputError, match="unknown effect"):
         resolve_params("gremlins", {})
+
+
+def test_neutral_cdyn_of_a_body_the_spin_cannot_hold_is_nan():
+    # C_malpha so far positive that P^2 < 4M: no gyroscopically stable pair of modes (a fit
+    # in a wrong minimum reaches it) and no neutral damping to speak of
+    sp = SimParams(model("model3"), p_rps=1.3, Cdyn=-0.1, Cmalpha=0.5)
+    assert math.isnan(neutral_cdyn(sp))
+    assert math.isfinite(neutral_cdyn(replace(sp, Cmalpha=-0.1)))

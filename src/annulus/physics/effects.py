@@ -47,11 +47,15 @@ def _nutation(sp: SimParams, v: dict[str, float]) -> SimParams:
 
 
 def neutral_cdyn(sp: SimParams) -> float:
-    """C_dyn at which the slow mode neither grows nor decays (ζ + ψ = 0, Eq. 1)."""
+    """C_dyn at which the slow mode neither grows nor decays (ζ + ψ = 0, Eq. 1); NaN for a
+    body with no gyroscopically stable pair of modes (P² < 4M: a fit gone to a C_malpha that
+    overturns it)."""
     m = sp.model
     V = m.terminal_speed_fps(sp.density_slug_ft3)
     P = m.Ix_slug_ft2 * 2 * math.pi * sp.p_rps / (m.I_slug_ft2 * V)
     M = sp.density_slug_ft3 * m.area_ft2 * m.d_ft * sp.coeff("Cmalpha") / (2 * m.I_slug_ft2)
+    if not P * P - 4 * M > 0:
+        return math.nan
     r = P / math.sqrt(P * P - 4 * M)
     X = sp.coeff("CLalpha") * (1 + r) / (1 - r)
     return X * m.I_slug_ft2 / (m.mass_slug * m.d_ft**2)
