@@ -537,7 +537,10 @@ def _best_pair(inp: DiagnosisInput, base: XiFit, cands: list[Candidate], side: d
     So each of the next `SWAP_TRIES` candidates of the first round that passes both tests
     against the baseline is also tried first, with its own second; a choice that gains at
     least `BIC_MIN` more over the baseline (its steps' ΔBIC summed) than the greedy one
-    replaces it: the difference is itself the evidence for the other model. `checked`:
+    replaces it: the difference is itself the evidence for the other model. Only a choice
+    without the greedy first cause: a pair with it was weighed in the greedy second round
+    (a camera's offset and a wind named first then would pass what that round turned
+    down). `checked`:
     the first round's held-out checks by effect (`_pick`)."""
     best = greedy
     c1 = greedy[0][0].cause
@@ -549,7 +552,9 @@ def _best_pair(inp: DiagnosisInput, base: XiFit, cands: list[Candidate], side: d
         if not held["ratio"] < HELD_MAX:
             continue
         trial = _causes_from(inp, base, a, held, cands, side, pool)
-        if _gain_of(trial[0]) >= _gain_of(best[0]) + BIC_MIN:
+        # a pair that holds the greedy first cause was weighed on top of it already
+        if c1.effect not in {s.cause.effect for s in trial[0]} and \
+                _gain_of(trial[0]) >= _gain_of(best[0]) + BIC_MIN:
             best = trial
     return best
 
