@@ -43,7 +43,7 @@ from annulus.synth.drop import ClipRenderer, plan_drop, side_view_interval
 from annulus.synth.scene import SideLook
 from annulus.track.side.measure import measure_side
 from annulus.track.side.silhouette import side_geometry, sight_normal, station
-from annulus.track.side.weave import reference
+from annulus.track.weave import reference
 from annulus.world.registry import WORLD
 from annulus.world.registry import model as get_model
 
@@ -79,7 +79,8 @@ def run_pass(desc, profile: str, span: float | None = None):
     cr = ClipRenderer(cp, plan.body, desc)
     intr = cp.stated.intrinsics
     img0, _ = cr.frame(int(cp.release_frames[0]))
-    ref = reference(img0.astype(np.float32), intr.picture_columns, intr.principal_point_px)
+    ref = reference(img0.astype(np.float32), intr.picture_columns, intr.principal_point_px,
+                    texture="wall")
     rows = []
     for k in cp.frames[len(cp.release_frames):]:
         img, tr = cr.frame(int(k))

@@ -29,7 +29,7 @@ from annulus.track.side.silhouette import (
     side_geometry,
     station,
 )
-from annulus.track.side.weave import reference
+from annulus.track.weave import reference
 from annulus.world.registry import camera_profile, model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -266,7 +266,7 @@ def _read_pass(desc, profile, span):
     cr = ClipRenderer(cp, plan.body, desc)
     intr = cp.stated.intrinsics
     ref = reference(cr.frame(int(cp.release_frames[0]))[0].astype(np.float32),
-                    intr.picture_columns, intr.principal_point_px)
+                    intr.picture_columns, intr.principal_point_px, texture="wall")
     rows = []
     for k in cp.frames[len(cp.release_frames):]:
         img, tr = cr.frame(int(k))

@@ -201,12 +201,11 @@ def plan_clip(path: str | Path, spec: CameraSpec, workers: int = 1, jpeg: bool =
     lamp_xy = _release_lamp(src, first.image, guess, spec, first.number)
     ref = None
     if first.image is not None:
-        if spec.kind == "side":
-            from annulus.track.side.weave import reference
-        else:
-            from annulus.track.weave import reference
+        from annulus.track.weave import reference
+
         ref = reference(first.image, spec.intrinsics.picture_columns,
-                        spec.intrinsics.principal_point_px)
+                        spec.intrinsics.principal_point_px,
+                        texture="wall" if spec.kind == "side" else "patches")
     job0 = _Job(str(path), (), spec, None if lamp_xy is None else tuple(lamp_xy), jpeg, ref)
     rows, jpegs = [], []
     for fr in head:

@@ -6,8 +6,6 @@ from __future__ import annotations
 import math
 
 from annulus.track.side.silhouette import measure_silhouette
-from annulus.track.side.weave import WallReference
-from annulus.track.side.weave import register as register_wall
 from annulus.track.weave import register, unweave
 
 
@@ -22,9 +20,7 @@ def measure_side(image, picture_columns, ref, principal_point):
                 weave_dy_px=math.nan, weave_deg=math.nan)
     if status in ("ok", "partial") and ref is not None:
         box = (s.left_u_px - 12, s.right_u_px + 12, s.top_v_px - 12, s.bottom_v_px + 12)
-        # the wall's texture is too faint for patch correlation: whole-picture registration
-        shift = register_wall(image, ref, box) if isinstance(ref, WallReference) else \
-            register(image, ref, box)
+        shift = register(image, ref, box)
         if shift is not None:
             cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
             cols["cu_px"], cols["cv_px"] = unweave(s.cu_px, s.cv_px, shift, principal_point)

@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from annulus.geometry.camera import Camera
+from annulus.geometry.lstsq import normal_lstsq
 from annulus.geometry.silhouette import clip_rect, moments, outline
 from annulus.track.weave import unweave
 from annulus.world.registry import WORLD, Model
@@ -70,15 +71,6 @@ def _poly2(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
     if deg >= 2:
         cols += [u * u, u * v, v * v]
     return np.column_stack(cols)
-
-
-def normal_lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Least squares by the normal equations (a few well-scaled columns: coordinates scaled
-    to <= 1), by SVD where they are singular."""
-    try:
-        return np.linalg.solve(A.T @ A, A.T @ y)
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(A, y, rcond=None)[0]
 
 
 def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):

@@ -1,17 +1,10 @@
-"""Gate weave: the picture (not the margin) shifts by up to 1.5 px and turns by up to 0.1 deg,
-smoothly from frame to frame. Over a 0.1-s window such a shift moves the base centre's image
-by tenths of a pixel and tilts the measured flight path by tenths of a degree, so it is
-measured and taken out.
-
-The background (floor and net for the top cameras, the wall for the side ones) is fixed in the
-building, so each frame is registered against the clip's first frame on background patches
-clear of the model and the release lamp; a translation and a small turn about the principal
-point are fitted to the patch shifts. A patch's shift is found by phase correlation, or, given
-the previous frame's weave (the gate moves hundredths of a pixel a frame), refined from it by
-Gauss-Newton with a gain and an offset (`_lk_patch`): a third of the CPU, and on drop 16's
-renders about 0.006 px RMS per axis against the correlation's 0.025-0.05. Measured positions are then carried
-back to the first frame's picture (a constant offset of at most the first frame's weave
-remains, far below what matters for the camera's pose).
+"""Gate weave from background patches (the top cameras' floor and net): each frame is
+registered against the clip's first frame on 96-px patches clear of the model and the release
+lamp, and a translation and a small turn about the principal point are fitted to the patch
+shifts. A patch's shift is found by phase correlation, or, given the previous frame's weave
+(the gate moves hundredths of a pixel a frame), refined from it by Gauss-Newton with a gain
+and an offset (`_lk_patch`): a third of the CPU, and on drop 16's renders about 0.006 px RMS
+per axis against the correlation's 0.025-0.05.
 """
 
 from __future__ import annotations
@@ -222,16 +215,6 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | N
         # the patches disagree: a stale guess let some settle in a wrong dip; search them all
         return register(image, ref, avoid, None, searched)
     return float(sol[0]), float(sol[1]), float(math.degrees(sol[2]))
-
-
-def unweave(u: float, v: float, shift: tuple[float, float, float],
-            principal_point: tuple[float, float]) -> tuple[float, float]:
-    """Position in the reference picture of a point seen at (u, v) in the weaved frame."""
-    dx, dy, deg = shift
-    cx, cy = principal_point
-    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
-    x, y = u - cx - dx, v - cy - dy
-    return cx + c * x + s * y, cy - s * x + c * y
 
 
 def with_background(ref: dict, image: np.ndarray, lamp_xy=None) -> dict:

@@ -1,4 +1,4 @@
-"""Gate weave of a side camera's picture, read from the wall's faint texture.
+"""Gate weave from the whole picture (the side cameras' lit wall, under 1 % contrast).
 
 A side camera measures speed from the silhouette's image motion over a fraction of a second,
 so a slow 1-px weave (WORLD.md: up to 1.5 px and 0.1 deg, smooth from frame to frame) is a
@@ -15,9 +15,7 @@ speed's from up to 0.07 % to 0.04 %, the more the fainter the wall's texture; a 
 none leaves nothing to register). The registration's error is about 0.05-0.1 px on the
 renderer's walls.
 
-Convention as `annulus.track.weave`: (dx, dy, turn_deg) such that a reference point x appears
-at M x in the frame, M = cv2.getRotationMatrix2D(principal point, turn_deg, 1) + (dx, dy);
-`annulus.track.weave.unweave` carries a measured point back.
+Convention as the package's (`annulus.track.weave`).
 """
 
 from __future__ import annotations
@@ -28,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.side.silhouette import normal_lstsq
+from annulus.geometry.lstsq import normal_lstsq
 
 DOWN = 4
 SMOOTH_PX = 1.0
@@ -74,18 +72,18 @@ def reference(img: np.ndarray, picture_columns: tuple[int, int],
 
 
 def register(img: np.ndarray, ref: WallReference,
-             exclude: tuple[float, float, float, float] | None = None,
-             iters: int = 5, shading: bool = SHADING) -> tuple[float, float, float] | None:
+             exclude=(), iters: int = 5, shading: bool = SHADING
+             ) -> tuple[float, float, float] | None:
     """(dx px, dy px, turn deg) of the frame's picture against the reference.
 
-    `exclude` (u0, u1, v0, v1), full-resolution pixels, is left out (the model)."""
+    `exclude`: boxes (u0, u1, v0, v1), full-resolution pixels, left out (the model)."""
     u1 = ref.u0 + ref.img.shape[1] * DOWN
     d = _down(img[:, ref.u0:u1])
     h, w = d.shape
     ok = ref.valid.copy()
-    if exclude is not None:
-        a0, b0 = _to_down(exclude[0], exclude[2], ref.u0)
-        a1, b1 = _to_down(exclude[1], exclude[3], ref.u0)
+    for box in exclude:
+        a0, b0 = _to_down(box[0], box[2], ref.u0)
+        a1, b1 = _to_down(box[1], box[3], ref.u0)
         ok[max(int(b0) - 2, 0):max(int(b1) + 3, 0), max(int(a0) - 2, 0):max(int(a1) + 3, 0)] = False
     med = float(np.median(d[ok])) if ok.any() else 0.0
     if not med > 0:
