@@ -1,5 +1,6 @@
 """Gate weave registration from the previous frame's weave (warm start) against the full
-phase-correlation search, on a drawn floor moved by a known weave.
+phase-correlation search, on a drawn floor moved by a known weave; the same registration on
+a faint wall, and the measured weave carrying a point back.
 
 Truth is the weave applied (`cv2.getRotationMatrix2D` about the principal point plus a
 shift, as the renderer's film applies it); each frame has its own grain and flicker gain.
@@ -9,9 +10,10 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from annulus.track.top import artificial as art
-from annulus.track.weave import reference, register
+from annulus.track.weave import reference, register, unweave
 
 PP = (524.0, 376.0)
 
@@ -58,3 +60,40 @@ def test_warm_start_far_off_falls_back_to_the_search():
     for guess in ((0.0, 0.5, 0.05), (-1.5, 1.5, 0.1)):   # stale guesses 2 and 4 px off
         w = register(img, ref, [], guess=guess)
         assert np.allclose(w, full, atol=1e-9)   # searched, as without a guess
+
+
+def _faint_wall(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    tex = cv2.GaussianBlur(rng.normal(0.0, 1.0, (752, 1024)).astype(np.float32), (0, 0), 3.0)
+    return (200.0 * (1.0 + 0.008 * tex / tex.std())).astype(np.float32)
+
+
+@pytest.mark.parametrize("texture", ["patches", "wall"])
+def test_one_register_and_unweave_carry_a_point_back_on_either_texture(texture):
+    """The top cameras' floor and the side cameras' wall (under 1 % contrast, a brightness
+    ramp across it), the model's dark box left out, through the same `register`: the
+    shift within 0.25 px and the turn within 0.01 deg of the applied weave (the patches'
+    phase correlation is the rougher), and `unweave` with the measured weave carries a point
+    near the picture's corner back to where the reference has it within 0.35 px (a turn read
+    with the wrong sign would leave 1.5 px)."""
+    bg = (art.floor_texture(seed=5) * art.EXPOSURE_DN).astype(np.float32) \
+        if texture == "patches" else _faint_wall(7)
+    ref = reference(_weaved(bg, 0.0, 0.0, 0.0, 1.0, 0), (24, 1024), PP, texture=texture)
+    xx = np.arange(bg.shape[1])[None, :]
+    for k, (dx, dy, deg) in enumerate([(0.8, -0.5, 0.09), (-1.3, 1.1, -0.1)]):
+        img = _weaved(bg, dx, dy, deg, 1.0, k + 1) * (1.0 + 0.02 * (xx - PP[0]) / 1024)
+        box = (400 + 80 * k, 560 + 80 * k, 300, 460)
+        img[box[2]:box[3], box[0]:box[1]] = 40.0
+        got = register(img.astype(np.float32), ref, box)
+        assert abs(got[0] - dx) < 0.25 and abs(got[1] - dy) < 0.25
+        assert abs(got[2] + deg) < 0.01   # (the picture's clockwise turn, as above)
+        M = cv2.getRotationMatrix2D(PP, deg, 1.0)
+        M[:, 2] += (dx, dy)
+        p = np.array([980.0, 60.0])
+        q = M @ np.append(p, 1.0)
+        assert np.hypot(*(np.array(unweave(q[0], q[1], got, PP)) - p)) < 0.35
+
+
+def test_an_unknown_texture_is_refused():
+    with pytest.raises(ValueError, match="texture"):
+        reference(np.zeros((8, 8), np.float32), (0, 8), (4.0, 4.0), texture="brick")

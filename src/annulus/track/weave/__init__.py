@@ -16,8 +16,10 @@ one of two ways, by the background's texture (`reference(..., texture=)`):
   whole picture at once by Gauss-Newton on block-averaged copies, with a smooth brightness
   change fitted beside the shift.
 
-Convention: a reference point x appears at M x in the frame,
-M = cv2.getRotationMatrix2D(principal point, turn_deg, 1) + (dx, dy). Measured positions are
+Convention: turn_deg is the picture's clockwise turn on the screen (+x toward +y): a
+reference point x appears at M x in the frame, M = cv2.getRotationMatrix2D(principal point,
+-turn_deg, 1) + (dx, dy), the renderer's weave_deg being that call's angle (so the measured
+turn is minus the truth's), and `unweave` inverts M. Measured positions are
 carried back to the first frame's picture (a constant offset of at most the first frame's
 weave remains, far below what matters for the camera's pose).
 """

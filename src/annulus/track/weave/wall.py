@@ -122,4 +122,5 @@ def register(img: np.ndarray, ref: WallReference,
         p += sol[:3]
         if abs(sol[0]) + abs(sol[1]) < 1e-3:
             break
-    return float(p[0] * DOWN), float(p[1] * DOWN), math.degrees(p[2])
+    # p[2] is the angle of cv2.getRotationMatrix2D: the package's turn is its negative
+    return float(p[0] * DOWN), float(p[1] * DOWN), -math.degrees(p[2])
