@@ -192,6 +192,17 @@ def test_a_nonlinear_damping_beside_a_nonlinear_static_moment():
 
 
 @pytest.mark.slow
+def test_a_wind_beside_a_roll_decay_the_baseline_cannot_fit():
+    """model1, the spin decaying 16 % and a 1.3 ft/s wind: the baseline (neither) lands in a
+    wrong minimum (C_malpha -1.4 for -0.12, C_dyn -28 +- 480), and so does the roll decay
+    alone; the wind on top of it fitted from a fresh start reaches the noise floor, but its
+    held-out check divided by the one-cause model's diverged prediction (NaN) and failed."""
+    d, truth = _benchmark_pair(("roll_decay", "air_current"), 53900)
+    w = d.to_json()["extended"]["params"]["air_current"]["speed_fps"]
+    assert abs(w / truth["all_params"]["air_current"]["speed_fps"] - 1) < 0.1
+
+
+@pytest.mark.slow
 def test_a_large_light_line_and_a_camera_tilt():
     """model1 at 2.61 rps, a 3.5-deg light line and a camera tilted 0.64 deg: the drop's path
     weight, balanced against a yaw that still held the line, had swamped the first fit of the

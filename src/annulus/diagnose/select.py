@@ -274,7 +274,9 @@ def _fit_on(inp: DiagnosisInput, name: str, ref: XiFit, roll, first: str | None 
         sv = start_values(inp.data, clalpha_prior(inp)[0], nutation=False)
         th2 = dict(th, **{k: sv[k] for k in ("Cdyn", "Cmalpha", "CLalpha", "alpha0_x_deg",
                                               "alpha0_y_deg")}, cone_x_deg=0.0, cone_y_deg=0.0)
-        f = min(f, fit_xi(inp, th2, ext, hold=hold, release_bound=rb), key=lambda x: x.chi2)
+        fits = [f, fit_xi(inp, th2, ext, hold=hold, release_bound=rb)]
+        # the fresh start's minimum where it is the plausible one, as for the baseline
+        f = min([x for x in fits if _plausible(inp, x)] or fits, key=lambda x: x.chi2)
     return f
 
 
@@ -715,6 +717,10 @@ def _held_out(inp: DiagnosisInput, ref: XiFit, c: Candidate, pool=None) -> dict:
     for (way, _, ts), (b_e, e_e) in zip(ways, fits):
         b_e, e_e = b_e(), e_e()
         (rb, pb), (re_, pe) = predict_late(inp, b_e, ts), predict_late(inp, e_e, ts)
+        if not math.isfinite(rb):
+            # the model extended cannot predict the rest (its fit on 60% diverged there, a
+            # wrong minimum's): any finite prediction is better
+            rb = math.inf
         # each channel's ratio, the two by their geometric mean (a wind shows in the path,
         # a nutation in the yaw)
         r = re_ / rb if not (math.isfinite(pb) and pb > 0) else math.sqrt(re_ / rb * pe / pb)
