@@ -66,7 +66,6 @@ HELD_MAX = 0.97
 EARLY = 0.6
 K1_MIN_DEG = 1.0      # WORLD.md's nutation: K1 of 2-6 deg at 2 s; the release's: under 0.1
 MAX_CAUSES = 2
-FLOOR_SECOND = 1.1    # one-cause RMS over the noise floor below which no second motion cause
 SIZE_SLACK = 2.0      # a second cause's size within [lo / SLACK, hi * SLACK] of WORLD.md's
 SWAP_TRIES = 2        # runners-up of the first round also tried as the first cause
 PICK_TRIES = 3        # candidates down the ranking whose held-out check is tried
@@ -496,18 +495,12 @@ def _causes_from(inp: DiagnosisInput, base: XiFit, c1: Candidate, held: dict,
     """The steps with `c1` named first (it passed both tests against the baseline) and a
     second cause on top of it where one passes them against the one-cause model; the
     second round's candidates; notes on a second candidate not named."""
-    d = inp.data
     notes: list[str] = []
     steps = [Step(c1, base, held, _separable(c1, cands))]
     rest, m1, inp2, line = _second_round(inp, c1, base, cands, side, pool)
     refs2 = {c.effect: m1 for c in rest}
-    floor = float(np.sqrt(np.mean(d.sigma_deg ** 2)))
-    # a one-cause model already at the noise floor leaves nothing in the motion for a
-    # second cause to explain: only a side channel's evidence can name one then
-    at_floor = m1.rms_deg <= FLOOR_SECOND * floor
     # (the release coning's nutation is weighed within the one-cause model itself)
-    pool2 = [c for c in rest if not (at_floor and EXTENSIONS[c.effect].channel == "xi")]
-    c2, held2 = _pick(inp2, pool2, lambda c: refs2.get(c.effect, m1), pool, sized=True)
+    c2, held2 = _pick(inp2, rest, lambda c: refs2.get(c.effect, m1), pool, sized=True)
     if line is not None:   # back to models of the drop with the light's line
         rest = [replace(c, fit=_with_light(c.fit, line)) for c in rest]
         c2 = next((c for c in rest if c2 is not None and c.effect == c2.effect), None)
@@ -515,10 +508,6 @@ def _causes_from(inp: DiagnosisInput, base: XiFit, c1: Candidate, held: dict,
     second = rest
     if c2 is not None:
         steps.append(Step(c2, m1, held2, _separable(c2, rest)))
-    elif at_floor and rest and rest[0].delta_bic >= BIC_MIN and pool2[:1] != rest[:1]:
-        notes.append(f"second candidate {rest[0].effect} (delta BIC "
-                     f"{rest[0].delta_bic:.1f}) not named: the one-cause model is at the "
-                     f"noise floor ({m1.rms_deg / floor:.2f} of it)")
     elif rest and rest[0].delta_bic >= BIC_MIN and not _in_range(rest[0]):
         notes.append(f"second candidate {rest[0].effect} (delta BIC "
                      f"{rest[0].delta_bic:.1f} over {c1.effect}) not named: its size "
