@@ -203,6 +203,22 @@ def test_a_wind_beside_a_roll_decay_the_baseline_cannot_fit():
 
 
 @pytest.mark.slow
+def test_a_strong_slow_forcing_is_found_from_the_line_the_scan_ranks_second():
+    """cone at the top of WORLD.md's forcing range (0.01 at 0.25 Hz): the unforced fit is
+    dragged to C_dyn +0.18, the scan linearised about it ranks a line at 0.35 Hz first, and
+    its fit stops at 0.33 Hz, 0.9 deg RMS (delta BIC 9: none); the start from the line at
+    0.25 Hz reaches the noise floor."""
+    from annulus.diagnose.synthetic import hidden_effect_drop
+
+    inp, truth = hidden_effect_drop("periodic_forcing", 1.0, 8020, off_table=True)
+    d = diagnose(inp)
+    assert d.named_causes == ("periodic_forcing",), d.evidence
+    hz = d.to_json()["extended"]["params"]["freq_hz"]   # (one cause: its parameters)
+    assert abs(hz - truth["params"]["freq_hz"]) < 0.005
+    assert abs(d.extended.fit.cdyn[0] - truth["Cdyn"]) < 0.01
+
+
+@pytest.mark.slow
 def test_a_large_light_line_and_a_camera_tilt():
     """model1 at 2.61 rps, a 3.5-deg light line and a camera tilted 0.64 deg: the drop's path
     weight, balanced against a yaw that still held the line, had swamped the first fit of the

@@ -44,7 +44,7 @@ from annulus.diagnose.aero import with_aero
 from annulus.diagnose.channels import ChannelFit
 from annulus.diagnose.extensions import EXTENSIONS, combine, effect_size
 from annulus.diagnose.inputs import DiagnosisInput
-from annulus.diagnose.starts import F_RANGE_HZ, forcing_start, nutation_start
+from annulus.diagnose.starts import F_RANGE_HZ, forcing_starts, nutation_start
 from annulus.diagnose.xifit import (
     BASE,
     RELEASE,
@@ -257,12 +257,14 @@ def _fit_on(inp: DiagnosisInput, name: str, ref: XiFit, roll, first: str | None 
             return None
         th.update(Clp=roll.size["Clp"], p0_rps=roll.size["p0_rps"])
     plain = dict(th)
+    starts = [th]
     if name == "periodic_forcing":
-        th = forcing_start(inp, th, ref.resid_deg, ext)
-        if th is None:
+        starts = forcing_starts(inp, th, ref.resid_deg, ext)
+        if not starts:
             return None
     rb = ref.release_bound
-    f = fit_xi(inp, th, ext, hold=hold, release_bound=rb)
+    f = min((fit_xi(inp, s, ext, hold=hold, release_bound=rb) for s in starts),
+            key=lambda x: x.chi2)
     if f.chi2 > ref.chi2 and ext.names:
         # the model extended is a point of every extension (its parameters neutral): a
         # special start that ends worse has found a local minimum

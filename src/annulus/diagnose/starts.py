@@ -9,8 +9,8 @@
   singular pair gives the moment's axis, amplitude and phase. The response is linearised
   about the model it extends and, where that model's C_malpha is beyond WORLD.md's 10 % of
   the table's (a forcing near the precession drags the unforced fit's C_malpha there, and its
-  own precession then sits on the wrong line), also about the table's C_malpha; the start is
-  the better of the two scans.
+  own precession then sits on the wrong line), also about the table's C_malpha. Each line's
+  best start (of both scans) is fitted, not only the scan's best line (`forcing_starts`).
 """
 
 from __future__ import annotations
@@ -40,39 +40,54 @@ def nutation_start(inp: DiagnosisInput, theta: dict[str, float]) -> dict[str, fl
     return dict(theta, **ics)
 
 
-def forcing_freqs(inp: DiagnosisInput, resid: np.ndarray, n: int = 3) -> np.ndarray:
-    """Trial frequencies around the residual's n largest lines within F_RANGE_HZ."""
+def forcing_freqs(inp: DiagnosisInput, resid: np.ndarray, n: int = 3) -> list[np.ndarray]:
+    """Trial frequencies around each of the residual's n largest lines within F_RANGE_HZ,
+    one array a line."""
     f, a = signed_spectrum(inp.data.t_s, resid)
     ok = (np.abs(f) >= F_RANGE_HZ[0]) & (np.abs(f) <= F_RANGE_HZ[1])
     pk = peaks(np.abs(f[ok]) * np.sign(f[ok]), a[ok], n=n, f_max=F_RANGE_HZ[1], sep_hz=0.05)
-    fs = {round(abs(fp) + s, 3) for fp, _ in pk for s in SCAN_HZ}
-    return np.array(sorted(x for x in fs if F_RANGE_HZ[0] <= x <= F_RANGE_HZ[1]))
+    out = []
+    for fp, _ in pk:
+        fs = np.array(sorted({round(abs(fp) + s, 3) for s in SCAN_HZ}))
+        fs = fs[(fs >= F_RANGE_HZ[0]) & (fs <= F_RANGE_HZ[1])]
+        if fs.size:
+            out.append(fs)
+    return out
 
 
-def forcing_start(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarray,
-                  ext=None) -> dict[str, float] | None:
-    """The forcing's start on top of the model `theta` (`ext`: periodic_forcing, alone or with
-    another extension); None when the residual has no line in F_RANGE_HZ to try (a short
-    drop, or one seen by one camera only)."""
+def forcing_starts(inp: DiagnosisInput, theta: dict[str, float], resid: np.ndarray,
+                   ext=None) -> list[dict[str, float]]:
+    """The forcing's starts on top of the model `theta` (`ext`: periodic_forcing, alone or
+    with another extension), one a residual line, the best scan's first; empty when the
+    residual has no line in F_RANGE_HZ to try (a short drop, or one seen by one camera only).
+    Each line's start is fitted: the scan is linear about a model that lacks the forcing,
+    and a strong forcing (0.01 at 0.25 Hz) drags that model so far that the best line of
+    the scan is not the one whose fit reaches the noise floor."""
     ext = ext or EXTENSIONS["periodic_forcing"]
     th = dict(NEUTRAL)
     th.update(theta)
     th.update(force_c=0.0, force_s=0.0, force_az_deg=0.0)
-    scans = [_scan(inp, th, resid, ext)]
+    scans = _scan(inp, th, resid, ext)
     table = inp.model.Cmalpha
     if abs(th["Cmalpha"] / table - 1) > CMALPHA_RANGE:
         t2 = dict(th, Cmalpha=table)
-        scans.append(_scan(inp, t2, inp.data.xi_deg - model_xi(inp, t2, ext), ext))
-    scans = [s for s in scans if s is not None]
-    return min(scans, key=lambda s: s[0])[1] if scans else None
+        scans += _scan(inp, t2, inp.data.xi_deg - model_xi(inp, t2, ext), ext)
+    starts: list[dict[str, float]] = []
+    for _, st in sorted(scans, key=lambda s: s[0]):
+        if all(abs(st["force_hz"] - o["force_hz"]) > 0.05 for o in starts):
+            starts.append(st)
+    return starts
 
 
 def _scan(inp: DiagnosisInput, th: dict[str, float], resid: np.ndarray, ext
-          ) -> tuple[float, dict[str, float]] | None:
-    """The scan about `th` (the forcing's parameters at zero): its best chi2 and start."""
-    freqs = forcing_freqs(inp, resid)
-    if len(freqs) == 0:
-        return None
+          ) -> list[tuple[float, dict[str, float]]]:
+    """The scan about `th` (the forcing's parameters at zero) over each residual line's
+    trial frequencies: each line's best chi2 and start."""
+    return [s for fs in forcing_freqs(inp, resid) if (s := _scan_line(inp, th, fs, ext))]
+
+
+def _scan_line(inp: DiagnosisInput, th: dict[str, float], freqs: np.ndarray, ext
+               ) -> tuple[float, dict[str, float]] | None:
     d = inp.data
     x0 = model_xi(inp, th, ext)
     ic = []
