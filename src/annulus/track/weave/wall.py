@@ -43,6 +43,17 @@ class WallReference:
     valid: np.ndarray
     u0: int                       # first picture column (full resolution)
     centre: tuple[float, float]   # principal point, downsampled coordinates
+    basis: np.ndarray             # (9, h, w): the Jacobian's columns, `_basis`
+
+    def __getstate__(self) -> dict:
+        # the basis is made again where the reference arrives (a reader task's pickle would
+        # carry 3.4 MB more)
+        return {k: v for k, v in self.__dict__.items() if k != "basis"}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        object.__setattr__(self, "basis", _basis(self.gx, self.gy, self.centre))
 
 
 def _down(pic: np.ndarray) -> np.ndarray:
@@ -68,7 +79,19 @@ def reference(img: np.ndarray, picture_columns: tuple[int, int],
     valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     valid[:3], valid[-3:], valid[:, :3], valid[:, -3:] = False, False, False, False
     gy, gx = np.gradient(d)
-    return WallReference(d, gx, gy, valid, u0, _to_down(*principal_point, u0))
+    centre = _to_down(*principal_point, u0)
+    return WallReference(d, gx, gy, valid, u0, centre, _basis(gx, gy, centre))
+
+
+def _basis(gx: np.ndarray, gy: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
+    """The residual's derivatives by (dx, dy, turn) and the brightness terms (1, then the
+    quadratic's five), each a picture: the same for every frame, so made once."""
+    h, w = gx.shape
+    vv, uu = np.mgrid[0:h, 0:w].astype(float)
+    cx, cy = centre
+    jth = gx * (vv - cy) - gy * (uu - cx)
+    xs, ys = (uu - cx) / w, (vv - cy) / w
+    return np.stack([gx, gy, jth, np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys])
 
 
 def register(img: np.ndarray, ref: WallReference,
@@ -89,14 +112,8 @@ def register(img: np.ndarray, ref: WallReference,
     if not med > 0:
         return None
     d = d / med
-    vv, uu = np.mgrid[0:h, 0:w].astype(float)
     cx, cy = ref.centre
-    jth = ref.gx * (vv - cy) - ref.gy * (uu - cx)
-    if shading:
-        xs, ys = (uu - cx) / w, (vv - cy) / w
-        shade = [np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys]
-    else:
-        shade = [np.ones_like(uu)]
+    basis = ref.basis if shading else ref.basis[:4]
     p = np.zeros(3)  # dx, dy (downsampled px), turn (rad)
     for it in range(iters):
         M = cv2.getRotationMatrix2D((cx, cy), math.degrees(p[2]), 1.0)
@@ -115,10 +132,10 @@ def register(img: np.ndarray, ref: WallReference,
         m = float(np.median(rs))
         s = 1.4826 * float(np.median(np.abs(rs - m))) + 1e-9
         use = ok & (np.abs(r - m) < 4 * s)
-        A = np.column_stack([ref.gx[use], ref.gy[use], jth[use]] + [q[use] for q in shade])
-        if len(A) < 100:
+        B = basis[:, use]
+        if B.shape[1] < 100:
             return None
-        sol = normal_lstsq(A, -r[use])
+        sol = normal_lstsq(B.T, -r[use])
         p += sol[:3]
         if abs(sol[0]) + abs(sol[1]) < 1e-3:
             break
