@@ -102,18 +102,19 @@ STARTERS = ("tracking", "fit (what is left of it)")
 def _stage_clock(seen: dict):
     """Sum of wall seconds in each of STAGES' functions while inside; restored after."""
 
-    def timed(f, label):
+    def timed(f, label, starter=True):
         def g(*a, **kw):
             t = time.perf_counter()
             try:
                 out = f(*a, **kw)
             finally:
                 seen[label] = seen.get(label, 0.0) + time.perf_counter() - t
-            return timed(out, label) if label in STARTERS else out
+            # a starter's thunk is timed too, but not what the thunk returns
+            return timed(out, label, False) if starter and label in STARTERS else out
         return g
 
     with patched([(k, *v) for k, v in STAGES.items()], timed):
-        yield
+        yield seen
 
 
 def _breakdown(seen: dict, total: float) -> list[tuple[str, str, str]]:
