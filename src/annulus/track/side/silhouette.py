@@ -38,6 +38,7 @@ origin at the centre of pixel (0, 0).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -113,14 +114,24 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
     med = float(np.median(blocks))
     if not 30.0 < med < 250.0:
         return None
+    P, sc = _block_design(h, w)
+    ok = np.abs(blocks - med) < 0.15 * med
+    c, _ = _robust_fit(P[ok.ravel()], blocks[ok])
+    return WallLevel(c, sc, 0), blocks, (P @ c).reshape(hb, wb)
+
+
+@functools.lru_cache(maxsize=8)
+def _block_design(h: int, w: int) -> tuple[np.ndarray, float]:
+    """The level's quadratic at every block centre of an h x w picture (row-major) and the
+    coordinate scale: the same for every frame of a clip."""
+    hb, wb = h // BLOCK_PX, w // BLOCK_PX
     vb, ub = np.mgrid[0:hb, 0:wb]
     ub = (ub + 0.5) * BLOCK_PX - 0.5
     vb = (vb + 0.5) * BLOCK_PX - 0.5
     sc = 1.0 / max(h, w)
-    ok = np.abs(blocks - med) < 0.15 * med
-    c, _ = _robust_fit(_poly2(ub[ok] * sc, vb[ok] * sc, 2), blocks[ok])
-    lev = WallLevel(c, sc, 0)
-    return lev, blocks, lev.at(ub, vb)
+    P = _poly2(ub.ravel() * sc, vb.ravel() * sc, 2)
+    P.setflags(write=False)
+    return P, sc
 
 
 @dataclass(frozen=True)
