@@ -157,7 +157,7 @@ def search_all(image: np.ndarray, ref: dict) -> dict:
 def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | None = None
              ) -> tuple[float, float, float] | None:
     """(dx, dy, turn_deg) of this frame's picture against the reference, or None when no
-    background patch could be matched. `avoid`: a box (u0, u1, v0, v1) or a list of boxes
+    background patch could be matched. `avoid`: a list of boxes (u0, u1, v0, v1)
     to keep clear of (the model, the lamp).
 
     `guess`: the previous frame's (dx, dy, turn_deg). The weave moves smoothly (hundredths of
@@ -169,8 +169,6 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | N
     guess).
 
     `searched`: `search_all`'s result for this frame, used instead of searching again."""
-    if avoid and not isinstance(avoid[0], (tuple, list)):
-        avoid = [avoid]
     cx, cy = ref["pp"]
     grads = ref.get("gradients") if guess is not None else None
     if grads is not None:
