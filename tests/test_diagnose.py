@@ -215,7 +215,31 @@ def test_a_strong_slow_forcing_is_found_from_the_line_the_scan_ranks_second():
     assert d.named_causes == ("periodic_forcing",), d.evidence
     hz = d.to_json()["extended"]["params"]["freq_hz"]   # (one cause: its parameters)
     assert abs(hz - truth["params"]["freq_hz"]) < 0.005
-    assert abs(d.extended.fit.cdyn[0] - truth["Cdyn"]) < 0.01
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < min(0.01, 2.5 * sig), (cdyn, sig, truth["Cdyn"])
+
+
+@pytest.mark.slow
+def test_the_release_roll_rate_is_the_one_whose_run_has_the_measured_rate():
+    """The forcing of seed 8020 resonates to 48 deg and turns p from 2.61 rps at release to
+    2.86 at the net (a side moment fixed in the body, at large tilt): the drop's median rate,
+    2.69, is not the release's. Released there, the forced fit took the difference up in
+    C_malpha (-0.1403 for -0.1362) and C_dyn (-0.0747 for -0.0712, 6 sigma off)."""
+    inp, truth = hidden_effect_drop("periodic_forcing", 1.0, 8020, off_table=True)
+    assert inp.data.p_rps - truth["sim"].p_rps > 0.05   # the median is far off
+    f = diagnose(inp).extended.fit
+    assert abs(f.theta["p_rps"] - truth["sim"].p_rps) < 0.01
+    assert abs(f.theta["Cmalpha"] / truth["aero"]["Cmalpha"] - 1) < 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("pair", "seed"), [
+    (("nutation", "periodic_forcing"), 50702), (("aero_trim", "periodic_forcing"), 52202),
+    (("air_current", "periodic_forcing"), 54202)])
+def test_a_forcing_beside_another_cause_with_its_release_roll_rate(pair, seed):
+    """Released at the median roll rate, the forcing alone took up the coning (50702) or
+    the trim (52202), and beside a wind C_dyn was 6.7 sigma off (54202)."""
+    _benchmark_pair(pair, seed)
 
 
 @pytest.mark.slow

@@ -50,7 +50,7 @@ from annulus.match.forward import (
 )
 from annulus.match.problem import SCALE
 from annulus.match.uncertainty import safe_inverse, scaled_information
-from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg
+from annulus.physics.sixdof import RELEASE_RATE_MAX, SimParams, release_cone_deg, simulate
 
 DT_S = 5.0e-3
 RELEASE = ("cone_x_deg", "cone_y_deg")   # the release coning (WORLD.md: every release has one)
@@ -62,6 +62,9 @@ CLALPHA_PRIOR_REL = 0.15   # with the swerve in the fit: half WORLD.md's range (
 REWEIGH = 0.25   # the path's weight is re-solved for when its s² τ balance moves it by more
 U_STEP = 0.01             # the Jacobian's step in the bounded coning's internal u
 START_MAX = 0.5           # the bounded coning's start, at most this fraction of the bound
+P_MOVE = 1.0   # the release roll rate is solved for again when its run moves it by more
+#                than this many of the measured rate's sigma (at least P_FLOOR_RPS)
+P_FLOOR_RPS = 1e-3
 
 
 def clalpha_prior(inp: DiagnosisInput, path: bool | None = None) -> tuple[float, float]:
@@ -106,8 +109,35 @@ class XiFit:
 
 def sim_of(inp: DiagnosisInput, theta: dict[str, float], ext: Extension, t_end: float
            ) -> SimParams:
+    """The simulator's parameters of a model: the release roll rate is theta's ``p_rps``
+    where a fit set it (`release_roll_rate`), else the drop's measured (median) one."""
     sp = sim_params(inp.model, inp.data.p_rps, theta, t_end, DT_S)
     return replace(sp, **ext.sim(theta)) if ext.sim else sp
+
+
+def release_roll_rate(inp: DiagnosisInput, theta: dict[str, float], ext: Extension,
+                      sel: np.ndarray) -> float:
+    """The release roll rate whose run has the roll rate measured over the samples `sel`:
+    the measured rate less the run's own change of it since release, median over their span.
+
+    The drop's median rate is the release's only while the model keeps p constant. A side
+    moment fixed in the body turns p once the tilt is large (a forcing that resonates to
+    tens of degrees moves it by 10%); a run released at the median would then take the
+    difference up in C_mα and C_dyn."""
+    p0 = theta.get("p_rps", inp.data.p_rps)
+    ts = inp.data.t_s[sel]
+    m = (inp.p_t_s >= ts.min()) & (inp.p_t_s <= ts.max()) & np.isfinite(inp.p_rps)
+    if m.sum() < 10:
+        return p0
+    t = inp.p_t_s[m]
+    sp = sim_of(inp, theta, ext, float(t.max()))
+    try:
+        w = simulate(sp, stop_at_net=False).states_at(t)[3][:, 0] / (2 * math.pi)
+    except (ZeroDivisionError, FloatingPointError, ValueError):
+        return p0
+    if not np.all(np.isfinite(w)):
+        return p0
+    return float(np.median(inp.p_rps[m] - (w - sp.p_rps)))
 
 
 def _line_basis(inp: DiagnosisInput, sel: np.ndarray) -> np.ndarray:
@@ -255,7 +285,7 @@ def held_nuisances(inp: DiagnosisInput, theta: dict[str, float], free: list[str]
     if "CD" not in free:
         out["CD"] = (theta["CD"], cd_prior(inp)[1])
     if inp.data.p_sigma_rps > 0 and "p0_rps" not in theta:
-        out["p_rps"] = (inp.data.p_rps, inp.data.p_sigma_rps)
+        out["p_rps"] = (theta.get("p_rps", inp.data.p_rps), inp.data.p_sigma_rps)
     return out
 
 
@@ -293,6 +323,14 @@ def fit_xi(inp: DiagnosisInput, theta0: dict[str, float], ext: Extension,
         if abs(w / w0 - 1.0) > REWEIGH:
             prob = _Problem(inp, prob.unpack(sol.x), free, ext, sel, priors, cmax,
                             replace(prob.sub, path_weight=w))
+            sol = solve(prob, prob.pack(prob.theta))
+    if "p0_rps" not in free:
+        # released at the roll rate its own run measures (the median's only while p stays)
+        th = prob.unpack(sol.x)
+        p1 = release_roll_rate(inp, th, ext, sel)
+        if abs(p1 - th.get("p_rps", inp.data.p_rps)) > P_MOVE * max(inp.data.p_sigma_rps,
+                                                                  P_FLOOR_RPS):
+            prob = _Problem(inp, dict(th, p_rps=p1), free, ext, sel, priors, cmax, prob.sub)
             sol = solve(prob, prob.pack(prob.theta))
     th = prob.unpack(sol.x)
     r = prob.data_r(sol.x)
