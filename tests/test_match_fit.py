@@ -186,3 +186,20 @@ def test_synthetic_noise_has_the_asked_size_and_correlation():
     assert integrated_time(np.stack([e.real, e.imag])) == pytest.approx((1 + phi) / (1 - phi),
                                                                         rel=0.3)
     assert integrated_time(np.random.default_rng(0).standard_normal((2, 700))) < 1.25
+
+
+def test_release_conditions_of_a_diverging_model_fail_quietly(capfd):
+    """A trial whose run diverges (C_dyn +50: the body tumbles) has no release conditions:
+    LinAlgError, as LAPACK would give, but nothing printed (LAPACK writes its complaint to
+    the terminal)."""
+    from annulus.match.forward import solve_ics
+
+    sp = SimParams(model("model3"), 1.32, -0.10, alpha0_deg=4.0, phase0_deg=30.0)
+    data = DropData.from_track(synthetic_track(sp, seed=1, noise_deg=0.07), "model3")
+    coeffs = {"Cdyn": 50.0, "Cmalpha": model("model3").Cmalpha,
+              "CLalpha": model("model3").CLalpha}
+    capfd.readouterr()
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_ics(data, coeffs, nutation=True)
+    said = capfd.readouterr()
+    assert said.out == "" and said.err == "", said

@@ -320,6 +320,9 @@ def solve_ics(data: DropData, coeffs: dict[str, float], nutation: bool = True
         cols.append(predict(data, base1))
     G = np.stack(cols, axis=1) / data.sigma_deg[:, None]
     b = data.xi_deg / data.sigma_deg
+    if not np.all(np.isfinite(G)):
+        # raised before LAPACK sees it (it would print to stderr, then fail the same way)
+        raise np.linalg.LinAlgError("a unit response is not finite: the model diverges")
     A, *_ = np.linalg.lstsq(G, b, rcond=None)
     chi2 = float(np.sum(np.abs(b - G @ A) ** 2))
     a1 = A[1] if nutation else 0.0
