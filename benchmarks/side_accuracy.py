@@ -81,13 +81,15 @@ def run_pass(desc, profile: str, span: float | None = None):
     img0, _ = cr.frame(int(cp.release_frames[0]))
     ref = reference(img0.astype(np.float32), intr.picture_columns, intr.principal_point_px,
                     texture="wall")
-    rows = []
+    rows, prior = [], None
     for k in cp.frames[len(cp.release_frames):]:
         img, tr = cr.frame(int(k))
         if img is None or tr["damaged"]:
             continue
+        # the weave's search starts from the frame before's, as the tracker's does
         cols, status = measure_side(img.astype(np.float32), intr.picture_columns, ref,
-                                    intr.principal_point_px)
+                                    intr.principal_point_px, prior)
+        prior = (cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"])
         rows.append({"frame": int(k), "t_s": tr["t_s"], "status": status, **cols})
     return pd.DataFrame(rows), plan
 

@@ -97,3 +97,56 @@ def test_one_register_and_unweave_carry_a_point_back_on_either_texture(texture):
 def test_an_unknown_texture_is_refused():
     with pytest.raises(ValueError, match="texture"):
         reference(np.zeros((8, 8), np.float32), (0, 8), (4.0, 4.0), texture="brick")
+
+
+def test_the_wall_from_the_frame_before_is_as_good_as_a_cold_start_in_fewer_steps(monkeypatch):
+    """A smooth weave over 30 frames of the faint wall (a dark model box moving across):
+    started from the frame before's weave, the registration is as close to the truth as the
+    cold start's (about 0.05 px RMS: the wall's faint texture, not the start, sets it; the
+    two differ by under 0.1 px, the robust weights having started elsewhere), in fewer
+    Gauss-Newton steps."""
+    from annulus.track.weave import wall
+
+    bg = _faint_wall(11)
+    ref = reference(_weaved(bg, 0.0, 0.0, 0.0, 1.0, 0), (24, 1024), PP, texture="wall")
+    steps = [0]
+    solve = wall._solve
+
+    def counted(*a):
+        steps[0] += 1
+        return solve(*a)
+    monkeypatch.setattr(wall, "_solve", counted)
+    t = np.linspace(0.0, 0.3, 30)   # the weave drifts 0.05 px a frame
+    guess, err, n = None, {"cold": [], "warm": []}, {"cold": 0, "warm": 0}
+    for k, (dx, dy, deg) in enumerate(zip(1.2 * np.sin(5 * t), 0.8 * np.cos(4 * t),
+                                          0.08 * np.sin(3 * t))):
+        img = _weaved(bg, dx, dy, deg, 1.0, k + 1)
+        box = (100 + 25 * k, 260 + 25 * k, 250, 450)
+        img[box[2]:box[3], box[0]:box[1]] = 40.0
+        for start, g in (("cold", None), ("warm", guess)):
+            steps[0] = 0
+            got = register(img, ref, box, g)
+            n[start] += steps[0]
+            err[start].append(np.array(got) - (dx, dy, -deg))
+        guess = tuple(err["warm"][-1] + (dx, dy, -deg))
+    rms = {k: np.sqrt(np.mean(np.array(v) ** 2, axis=0)) for k, v in err.items()}
+    assert np.all(rms["warm"][:2] < 0.08) and rms["warm"][2] < 0.01, rms
+    assert np.all(rms["warm"][:2] < 1.3 * rms["cold"][:2]), rms
+    assert np.abs(np.array(err["warm"]) - np.array(err["cold"]))[:, :2].max() < 0.1
+    assert n["warm"] < 0.85 * n["cold"], n
+
+
+def test_the_wall_solve_is_the_least_squares_of_the_pixels_it_uses():
+    """The reference's normal matrix less the pixels left out solves the same least squares
+    as gathering the pixels used (to rounding)."""
+    from annulus.geometry.lstsq import normal_lstsq
+    from annulus.track.weave import wall
+
+    ref = reference(_faint_wall(5), (24, 1024), PP, texture="wall")
+    rng = np.random.default_rng(2)
+    use = ref.valid & (rng.uniform(size=ref.valid.shape) > 0.03)
+    use[60:110, 90:140] = False   # the model's box
+    r = rng.normal(0.0, 0.01, use.shape)
+    got = wall._solve(ref.basis, ref.normal, ref.valid & ~use, np.where(use, r, 0.0))
+    want = normal_lstsq(ref.basis[:, use].T, r[use])
+    assert np.allclose(got, want, rtol=1e-8, atol=1e-12)

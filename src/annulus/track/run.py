@@ -120,7 +120,9 @@ def _measure(frame: Frame, job: _Job, prior, early: dict | None = None):
     row["box_level"], row["lamp_level"] = early["box_level"], early["lamp_level"]
     intr = job.spec.intrinsics
     if job.spec.kind == "side":
-        cols, status = measure_side(img, intr.picture_columns, job.ref, intr.principal_point_px)
+        cols, status = measure_side(img, intr.picture_columns, job.ref, intr.principal_point_px,
+                                    prior)
+        prior = (cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"])
     else:
         cols, status, prior = measure_top(img, intr.picture_columns, prior, job.ref,
                                           intr.principal_point_px, job.lamp_xy,

@@ -52,11 +52,11 @@ def register(image, ref, avoid, guess=None, searched: dict | None = None
     """(dx, dy, turn_deg) of this frame's picture against `ref`, or None when it could not be
     registered. `avoid`: a box (u0, u1, v0, v1) or a list of boxes to leave out (the model,
     the lamp). `guess` (the previous frame's weave) and `searched` (`search_all`'s result for
-    this frame) speed up the patches' registration (`patches.register`)."""
+    this frame) speed up the registration (`patches.register`, `wall.register`)."""
     if avoid and not isinstance(avoid[0], (tuple, list)):
         avoid = [avoid]
     if isinstance(ref, wall.WallReference):
-        return wall.register(image, ref, avoid or ())
+        return wall.register(image, ref, avoid or (), guess=guess)
     return patches.register(image, ref, avoid, guess, searched)
 
 

@@ -31,6 +31,9 @@ from annulus.geometry.lstsq import normal_lstsq
 DOWN = 4
 SMOOTH_PX = 1.0
 SHADING = True  # fit a quadratic brightness change with the shift
+# done when a step moves the picture less than this (downsampled px; 0.02 px at full
+# size): the robust weights alone move the solution by about 0.01 px from step to step
+STEP_DONE = 5e-3
 
 
 @dataclass(frozen=True)
@@ -44,16 +47,19 @@ class WallReference:
     u0: int                       # first picture column (full resolution)
     centre: tuple[float, float]   # principal point, downsampled coordinates
     basis: np.ndarray             # (9, h, w): the Jacobian's columns, `_basis`
+    normal: np.ndarray            # (9, 9): their normal matrix over the valid pixels
 
     def __getstate__(self) -> dict:
         # the basis is made again where the reference arrives (a reader task's pickle would
         # carry 3.4 MB more)
-        return {k: v for k, v in self.__dict__.items() if k != "basis"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("basis", "normal")}
 
     def __setstate__(self, state: dict) -> None:
         for k, v in state.items():
             object.__setattr__(self, k, v)
-        object.__setattr__(self, "basis", _basis(self.gx, self.gy, self.centre))
+        basis = _basis(self.gx, self.gy, self.centre)
+        object.__setattr__(self, "basis", basis)
+        object.__setattr__(self, "normal", _normal(basis, self.valid))
 
 
 def _down(pic: np.ndarray) -> np.ndarray:
@@ -80,7 +86,13 @@ def reference(img: np.ndarray, picture_columns: tuple[int, int],
     valid[:3], valid[-3:], valid[:, :3], valid[:, -3:] = False, False, False, False
     gy, gx = np.gradient(d)
     centre = _to_down(*principal_point, u0)
-    return WallReference(d, gx, gy, valid, u0, centre, _basis(gx, gy, centre))
+    basis = _basis(gx, gy, centre)
+    return WallReference(d, gx, gy, valid, u0, centre, basis, _normal(basis, valid))
+
+
+def _normal(basis: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    B = basis[:, valid]
+    return B @ B.T
 
 
 def _basis(gx: np.ndarray, gy: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
@@ -94,12 +106,28 @@ def _basis(gx: np.ndarray, gy: np.ndarray, centre: tuple[float, float]) -> np.nd
     return np.stack([gx, gy, jth, np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys])
 
 
+def _solve(basis: np.ndarray, normal: np.ndarray, left_out: np.ndarray, y: np.ndarray
+           ) -> np.ndarray:
+    """Least squares of `y` (zero off the pixels used) on the basis over the pixels used:
+    the reference's normal matrix less the few valid pixels left out (the model, dust), so
+    that only those are gathered, not the whole picture."""
+    B = basis[:, left_out]
+    rhs = basis.reshape(len(basis), -1) @ y.ravel()
+    try:
+        return np.linalg.solve(normal - B @ B.T, rhs)
+    except np.linalg.LinAlgError:
+        use = y != 0
+        return normal_lstsq(basis[:, use].T, y[use])
+
+
 def register(img: np.ndarray, ref: WallReference,
-             exclude=(), iters: int = 5, shading: bool = SHADING
+             exclude=(), iters: int = 5, shading: bool = SHADING, guess=None
              ) -> tuple[float, float, float] | None:
     """(dx px, dy px, turn deg) of the frame's picture against the reference.
 
-    `exclude`: boxes (u0, u1, v0, v1), full-resolution pixels, left out (the model)."""
+    `exclude`: boxes (u0, u1, v0, v1), full-resolution pixels, left out (the model);
+    `guess`: where the search starts (the frame before's weave: it is smooth from frame to
+    frame, so a warm start needs fewer steps)."""
     u1 = ref.u0 + ref.img.shape[1] * DOWN
     d = _down(img[:, ref.u0:u1])
     h, w = d.shape
@@ -115,6 +143,8 @@ def register(img: np.ndarray, ref: WallReference,
     cx, cy = ref.centre
     basis = ref.basis if shading else ref.basis[:4]
     p = np.zeros(3)  # dx, dy (downsampled px), turn (rad)
+    if guess is not None and all(math.isfinite(g) for g in guess):
+        p[:] = guess[0] / DOWN, guess[1] / DOWN, -math.radians(guess[2])
     for it in range(iters):
         M = cv2.getRotationMatrix2D((cx, cy), math.degrees(p[2]), 1.0)
         M[0, 2] += p[0]
@@ -132,12 +162,12 @@ def register(img: np.ndarray, ref: WallReference,
         m = float(np.median(rs))
         s = 1.4826 * float(np.median(np.abs(rs - m))) + 1e-9
         use = ok & (np.abs(r - m) < 4 * s)
-        B = basis[:, use]
-        if B.shape[1] < 100:
+        if np.count_nonzero(use) < 100:
             return None
-        sol = normal_lstsq(B.T, -r[use])
+        sol = _solve(basis, ref.normal[:len(basis), :len(basis)], ref.valid & ~use,
+                     np.where(use, -r, 0.0))
         p += sol[:3]
-        if abs(sol[0]) + abs(sol[1]) < 1e-3:
+        if abs(sol[0]) + abs(sol[1]) < STEP_DONE:
             break
     # p[2] is the angle of cv2.getRotationMatrix2D: the package's turn is its negative
     return float(p[0] * DOWN), float(p[1] * DOWN), -math.degrees(p[2])
