@@ -46,48 +46,62 @@ def start_tracks(m, st: Stages) -> Callable[[], Tracked]:
 
     bar = Progress(None, f"annulus-drop: {m.id}: tracking", unit="frame",
                    enabled=st.progress)
-    started = []   # per clip in the manifest's order: (rel, folder, spec, digest, thunk)
+    specs = {}   # rel: the clip's CameraSpec, or why it has none
     for rel, folder in m.clip_dirs().items():
         if not folder.is_dir():
-            started.append((rel, folder, None, None, "clip folder missing, not used"))
+            specs[rel] = "clip folder missing, not used"
             continue
         try:
-            spec = read_sidecar(folder)
-            digest = st.digest(folder)
-            started.append((rel, folder, spec, digest,
-                            st.track(folder, spec, m.model, digest, bar)))
+            specs[rel] = read_sidecar(folder)
         except InputError as e:
-            started.append((rel, folder, None, None, e))
+            specs[rel] = e
+    # the side clips first: theirs is the most work a frame and after the last frame (the
+    # c.g. placed frame by frame), which then overlaps the top clips' reading
+    order = sorted(specs, key=lambda rel: getattr(specs[rel], "kind", "") != "side")
+    started = {}   # rel: (folder, spec, digest, thunk, or why there is none)
+    for rel in order:
+        folder, spec = m.clip_dirs()[rel], specs[rel]
+        if not hasattr(spec, "kind"):
+            started[rel] = (folder, None, None, spec)
+            continue
+        try:
+            digest = st.digest(folder)
+            started[rel] = (folder, spec, digest, st.track(folder, spec, m.model, digest, bar))
+        except InputError as e:
+            started[rel] = (folder, None, None, e)
 
     def collect():
-        tracks, clips, inputs, notes, missing = {}, {}, [], [], []
+        done, notes = {}, {}   # rel: (ClipTrack, input) / why it is missing
         try:
-            for rel, folder, spec, digest, result in started:
+            for rel in order:   # as started: the first done is the first finished
+                folder, spec, digest, result = started[rel]
                 if isinstance(result, str):
-                    notes.append(f"{rel}: {result}")
-                    missing.append(rel)
-                    inputs.append([rel, "missing"])
+                    notes[rel] = (f"{rel}: {result}", "missing")
                     continue
                 try:
                     if isinstance(result, InputError):
                         raise result
-                    tracks[spec.profile] = result()
+                    done[rel] = result()
                 except InputError as e:
-                    notes.append(f"{rel}: not read ({e})")
-                    missing.append(rel)
-                    inputs.append([rel, f"error: {e}"])
-                    continue
-                clips[spec.profile] = folder
-                inputs.append([rel, track_material(digest, spec, m.model)])
+                    notes[rel] = (f"{rel}: not read ({e})", f"error: {e}")
         except BaseException:
             bar.abandon()
             raise
         bar.close()
+        tracks, clips, inputs = {}, {}, []
+        for rel in specs:   # the manifest's order
+            folder, spec, digest, _ = started[rel]
+            if rel in done:
+                tracks[spec.profile], clips[spec.profile] = done[rel], folder
+                inputs.append([rel, track_material(digest, spec, m.model)])
+            else:
+                inputs.append([rel, notes[rel][1]])
+        said = [notes[rel][0] for rel in specs if rel in notes]
         if not tracks:
-            why = "; ".join(notes)
+            why = "; ".join(said)
             raise InputError("none of the manifest's clips could be read"
                              + (f" ({why})" if why else ""), m.path)
-        return Tracked(tracks, clips, inputs, notes, missing)
+        return Tracked(tracks, clips, inputs, said, [rel for rel in specs if rel in notes])
     return collect
 
 
