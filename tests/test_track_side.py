@@ -324,3 +324,21 @@ def test_side_speed_and_heights_on_footage_unlike_the_readers_outline(mid, profi
     assert np.isfinite(ok.z_edge_ft).mean() > 0.9
     assert np.nanmax(np.abs(ok.z_edge_ft - r[:, 2])) < 0.05
     assert abs(st.edge_speed_fps / np.linalg.norm(vs[0]) - 1) < 5e-4
+
+
+@pytest.mark.parametrize("profile,tilt_deg", [("side356", 0.0), ("side356", 8.0),
+                                              ("side154", 4.0)])
+def test_a_placement_steps_outline_is_the_full_hulls(profile, tilt_deg):
+    """The placement's steps take each hull over the last one's vertices and their
+    neighbours: along steps of up to half a pixel, and after a jump of 0.05 ft, the polygon
+    is the full hull's, vertex for vertex."""
+    from annulus.track.side.silhouette import outline_steps
+
+    cam = Camera.from_spec(camera_profile(profile))
+    th = math.radians(tilt_deg)
+    xb = np.array([math.sin(th) * 0.6, math.sin(th) * 0.8, -math.cos(th)])
+    P = np.array([0.3, -0.4, float(profile[4:]) + 1.0])
+    shape = outline_steps(cam, M3, xb)
+    for step in [0.0, 0.002, -0.001, 0.004, 0.05, -0.003]:
+        P = P + step * np.array([0.3, 1.0, -0.7])
+        assert np.array_equal(shape(P), outline(cam, M3, P, xb))

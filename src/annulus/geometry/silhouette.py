@@ -68,7 +68,7 @@ def surface_points(model: Model, n_az: int = 72) -> np.ndarray:
     return _surface(model, n_az)
 
 
-def _frame(xb: np.ndarray) -> np.ndarray:
+def body_frame(xb: np.ndarray) -> np.ndarray:
     """Columns x_b, y, z: any right-handed frame with first axis x_b (the body is round)."""
     xb = np.asarray(xb, float) / np.linalg.norm(xb)
     ref = np.array([1.0, 0.0, 0.0]) if abs(xb[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -80,14 +80,39 @@ def _frame(xb: np.ndarray) -> np.ndarray:
 def outline(cam: Camera, model: Model, cg_ft: np.ndarray, xb: np.ndarray) -> np.ndarray:
     """Silhouette polygon (k, 2) px, counter-clockwise in (u, v), of the body with its c.g. at
     `cg_ft` and its axis along `xb` (unit, B)."""
+    return outline_among(cam, model, cg_ft, xb)[0]
+
+
+def outline_among(cam: Camera, model: Model, cg_ft: np.ndarray, xb: np.ndarray,
+                  among: np.ndarray | None = None, frame: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """`outline`'s polygon and the indices of the surface points at its vertices, the hull
+    taken over the points `among` (indices into `surface_points`; None: all); `frame`:
+    `body_frame(xb)`, where already made."""
+    pts = surface_points(model)
+    idx = np.arange(len(pts)) if among is None else among
     base = np.asarray(cg_ft, float) - model.cg_to_base_ft * np.asarray(xb, float)
-    P = base + surface_points(model) @ _frame(xb).T
-    uv = cam.project(P)
-    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    uv = cam.project(base + pts[idx] @ (body_frame(xb) if frame is None else frame).T)
+    ok = np.all(np.isfinite(uv), axis=1)
+    uv, idx = uv[ok], idx[ok]
     if len(uv) < 3:
-        return np.empty((0, 2))
-    hull = cv2.convexHull(uv.astype(np.float64).astype(np.float32)).reshape(-1, 2)
-    return hull.astype(float)
+        return np.empty((0, 2)), np.empty(0, int)
+    k = cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()
+    return uv[k].astype(np.float32).astype(float), idx[k]
+
+
+def around(model: Model, idx: np.ndarray, reach: int = 2, n_az: int = 72) -> np.ndarray:
+    """The surface points within `reach` steps of `idx` along the meridian and round the
+    axis (`surface_points`' grid): where a hull's vertices can move to when the body moves
+    by a small fraction of a pixel."""
+    n = len(surface_points(model, n_az))
+    i, j = np.divmod(np.asarray(idx, int), n_az)
+    d = np.arange(-reach, reach + 1)
+    ii = np.clip(i[:, None, None] + d[None, :, None], 0, n // n_az - 1)
+    jj = (j[:, None, None] + d[None, None, :]) % n_az
+    near = np.zeros(n, bool)
+    near[(ii * n_az + jj).ravel()] = True
+    return np.flatnonzero(near)
 
 
 def moments(poly: np.ndarray) -> tuple[float, float, float]:

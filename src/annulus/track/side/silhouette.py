@@ -48,7 +48,13 @@ import pandas as pd
 
 from annulus.geometry.camera import Camera
 from annulus.geometry.lstsq import normal_lstsq
-from annulus.geometry.silhouette import clip_rect, moments, outline
+from annulus.geometry.silhouette import (
+    around,
+    body_frame,
+    clip_rect,
+    moments,
+    outline_among,
+)
 from annulus.track.weave import unweave
 from annulus.world.registry import WORLD, Model
 
@@ -324,25 +330,42 @@ def _on_plane(cam: Camera, uv: np.ndarray, n: np.ndarray, p0: np.ndarray) -> np.
     return cam.C + s * d
 
 
-def _model_centroid(cam, model, P, xb, rect):
-    poly = outline(cam, model, P, xb)
+def _model_centroid(shape, P, rect):
+    poly = shape(P)
     if rect is not None:
         poly = clip_rect(poly, *rect)
     return moments(poly)
 
 
+def outline_steps(cam: Camera, model: Model, xb: np.ndarray):
+    """`outline` of the body along `xb` at c.g. P, for the steps of one frame's placement:
+    after a first full hull, each is taken over the last one's vertices and their
+    neighbours on the surface grid (`around`). The steps move the body by hundredths of a
+    pixel, so the hull's vertices stay among those; a tenth of the points is projected."""
+    last = [None]
+    frame = body_frame(xb)
+
+    def shape(P):
+        among = None if last[0] is None else around(model, last[0])
+        poly, last[0] = outline_among(cam, model, P, xb, among, frame)
+        return poly
+    return shape
+
+
 def place_cg(cam: Camera, model: Model, cu: float, cv: float, p0: np.ndarray,
              xb: np.ndarray, rect: tuple[float, float, float, float] | None = None,
-             iters: int = 6) -> tuple[np.ndarray, float, np.ndarray] | None:
+             iters: int = 6, shape=None) -> tuple[np.ndarray, float, np.ndarray] | None:
     """The c.g. position in the vertical plane through p0 facing the camera whose outline's
     centroid is (cu, cv). Returns (position ft, predicted area px, c.g. image point) or None.
-    `rect` (u0, u1, v0, v1) clips the outline as the picture's edge clips the silhouette."""
+    `rect` (u0, u1, v0, v1) clips the outline as the picture's edge clips the silhouette;
+    `shape`: the outline at a c.g. (default `outline_steps`'s)."""
     n = sight_normal(cam)
+    shape = shape or outline_steps(cam, model, xb)
     g = np.array([cu, cv], float)
     P = _on_plane(cam, g, n, p0)
     area = math.nan
     for _ in range(iters):
-        area, mu, mv = _model_centroid(cam, model, P, xb, rect)
+        area, mu, mv = _model_centroid(shape, P, rect)
         if not (area > 0 and math.isfinite(mu)):
             return None
         d = np.array([cu - mu, cv - mv])
@@ -350,7 +373,7 @@ def place_cg(cam: Camera, model: Model, cu: float, cv: float, p0: np.ndarray,
         P = _on_plane(cam, g, n, p0)
         if float(np.hypot(*d)) < 1e-4:
             break
-    area, _, _ = _model_centroid(cam, model, P, xb, rect)
+    area, _, _ = _model_centroid(shape, P, rect)
     return P, area, g
 
 
@@ -395,16 +418,17 @@ def outline_edges(poly: np.ndarray, u_b: float, band: float, v_c: float
 
 def place_cg_edges(cam: Camera, model: Model, edge_uv: tuple[float, float],
                    at_uv: tuple[float, float], band: float, p0: np.ndarray, xb: np.ndarray,
-                   start: np.ndarray, iters: int = 6) -> np.ndarray | None:
+                   start: np.ndarray, iters: int = 6, shape=None) -> np.ndarray | None:
     """The c.g. in the vertical plane through p0 facing the camera whose outline's edges
     (`outline_edges`, taken at column at_uv[0] and row at_uv[1]) are where the silhouette's
     were measured (`edge_uv`); the outline serves only to carry the edges to the c.g. From
-    the c.g. `start` (the centroid's placement)."""
+    the c.g. `start` (the centroid's placement); `shape` as `place_cg`'s."""
     n = sight_normal(cam)
+    shape = shape or outline_steps(cam, model, xb)
     P = np.asarray(start, float)
     g = cam.project(P)
     for _ in range(iters):
-        pu, pv = outline_edges(outline(cam, model, P, xb), at_uv[0], band, at_uv[1])
+        pu, pv = outline_edges(shape(P), at_uv[0], band, at_uv[1])
         if not (math.isfinite(pu) and math.isfinite(pv)):
             return None
         d = np.array([edge_uv[0] - pu, edge_uv[1] - pv])
@@ -441,8 +465,9 @@ def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns
             continue
         p0 = drop if lateral is None else np.array([*lateral(r.t_s), 0.0], float)
         xb = np.array([0.0, 0.0, -1.0]) if axis is None else np.asarray(axis(r.t_s), float)
+        shape = outline_steps(cam, model, xb)   # both placements of this frame
         res = place_cg(cam, model, r.cu_px, r.cv_px, p0, xb,
-                       rect if r.status == "partial" else None)
+                       rect if r.status == "partial" else None, shape=shape)
         if res is None:
             continue
         P, area, g = res
@@ -460,7 +485,8 @@ def side_geometry(meas: pd.DataFrame, cam: Camera, model: Model, picture_columns
                                                            "edge_band_px"))
         if r.status == "ok" and math.isfinite(eu) and math.isfinite(ev):
             ub, ue, ve, vc = _edge_points(r, eu, ev, (cam.cx, cam.cy))
-            Pe = place_cg_edges(cam, model, (ue, ve), (ub, vc), band, p0, xb, P)
+            Pe = place_cg_edges(cam, model, (ue, ve), (ub, vc), band, p0, xb, P,
+                                shape=shape)
             if Pe is not None:
                 out["z_edge_ft"][i] = Pe[2]
     return meas.assign(**out)
