@@ -318,3 +318,23 @@ def test_camera_held_out_is_a_real_check():
                                        pose_camera=2))
     clean = camera_check(synthetic_input(sp, seed=5))
     assert bad.held_out_ratio < 0.5 and clean.held_out_ratio > 0.9
+
+
+@pytest.mark.slow
+def test_a_second_cause_the_held_out_check_cannot_confirm_widens_c_dyn():
+    """nonlinear_damping + air_current seed 53201: the wind alone reaches the noise floor
+    and the damping on top gains delta BIC 23 but fails the held-out check (1.29), so only
+    the wind is named; its C_dyn, -0.150 +- 0.0006 against the truth's -0.130, was 33
+    sigma off. The damping's model (C_dyn -0.134) is as possible, and the sigma now covers
+    both."""
+    from annulus.diagnose.synthetic import hidden_effects_drop
+
+    seed = 53201
+    fracs = tuple(float(x) for x in np.random.default_rng(seed).uniform(0, 1, 2))
+    inp, truth = hidden_effects_drop(("nonlinear_damping", "air_current"), fracs, seed,
+                                     off_table=True)
+    d = diagnose(inp)
+    assert d.named_causes[0] == "air_current", d.evidence
+    cdyn, sig = d.extended.fit.cdyn
+    assert abs(cdyn - truth["Cdyn"]) < 2.5 * sig < 0.05, (cdyn, sig, truth["Cdyn"])
+    assert any("widened" in n for n in d.notes)

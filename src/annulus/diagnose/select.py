@@ -456,6 +456,8 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
     ext_c = _extended(inp, steps, side) if steps else None
     if ext_c is not None and ext_c.fit is not None:
         ext_c = replace(ext_c, fit=refine(inp, ext_c.fit))
+        ext_c, said = _with_model_spread(ext_c, steps, second)
+        notes += said
     for s in steps:
         if s.not_separable and not set(s.not_separable) <= set(named):
             notes.append(f"{' and '.join(s.not_separable)} share a signature and the data "
@@ -489,6 +491,29 @@ def diagnose(inp: DiagnosisInput, *, speed_fps: float | None = None,
                f"{lc['amplitude_deg_6dof']:.1f} deg).")
     return Diagnosis(first, shown, ext_c, tuple(cands), floor, held, res, ev, inp,
                      named, tuple(steps), tuple(second), rel, lc, tuple(notes), _aero(inp, base))
+
+
+def _with_model_spread(ext_c: Candidate, steps: list[Step], second: list[Candidate]
+                       ) -> tuple[Candidate, list[str]]:
+    """The extended model with C_dyn's sigma widened where the data favour a second cause
+    the held-out check did not confirm: its model (ΔBIC at least `BIC_MIN` over the named
+    one, its size within WORLD.md's range) is as possible as the one named, so the sigma
+    covers both C_dyn values (in quadrature with the fit's). Beside a wind, a nonlinear
+    damping (ΔBIC 23, held-out ratio 1.29) put C_dyn at -0.134 +- 0.003 against the wind
+    alone's -0.150 +- 0.0006; the truth was -0.130."""
+    alt = second[0] if len(steps) == 1 and second else None
+    if alt is None or alt.delta_bic < BIC_MIN or not _in_range(alt) or alt.fit is None \
+            or not alt.fit.converged:
+        return ext_c, []
+    c, sd = ext_c.fit.cdyn
+    spread = abs(alt.fit.cdyn[0] - c)
+    if not (math.isfinite(spread) and spread > sd):
+        return ext_c, []
+    wide = math.hypot(sd, spread)
+    fit = replace(ext_c.fit, sigma=dict(ext_c.fit.sigma, Cdyn=wide))
+    return replace(ext_c, fit=fit), [
+        (f"C_dyn's sigma {sd:.4f} widened to {wide:.4f}: with {alt.effect} on top (not "
+         f"confirmed by the held-out check) C_dyn is {alt.fit.cdyn[0]:.4f}")]
 
 
 def _causes_from(inp: DiagnosisInput, base: XiFit, c1: Candidate, held: dict,
