@@ -57,11 +57,11 @@ def start_tracks(m, st: Stages) -> Callable[[], Tracked]:
             specs[rel] = e
     # the side clips first: theirs is the most work a frame and after the last frame (the
     # c.g. placed frame by frame), which then overlaps the top clips' reading
-    order = sorted(specs, key=lambda rel: getattr(specs[rel], "kind", "") != "side")
+    order = sorted(specs, key=lambda rel: getattr(specs[rel], "kind", None) != "side")
     started = {}   # rel: (folder, spec, digest, thunk, or why there is none)
     for rel in order:
         folder, spec = m.clip_dirs()[rel], specs[rel]
-        if not hasattr(spec, "kind"):
+        if isinstance(spec, (str, InputError)):
             started[rel] = (folder, None, None, spec)
             continue
         try:
@@ -71,7 +71,7 @@ def start_tracks(m, st: Stages) -> Callable[[], Tracked]:
             started[rel] = (folder, None, None, e)
 
     def collect():
-        done, notes = {}, {}   # rel: (ClipTrack, input) / why it is missing
+        done, notes = {}, {}   # rel: its ClipTrack / (why it is missing, its input entry)
         try:
             for rel in order:   # as started: the first done is the first finished
                 folder, spec, digest, result = started[rel]
