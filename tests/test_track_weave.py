@@ -147,6 +147,6 @@ def test_the_wall_solve_is_the_least_squares_of_the_pixels_it_uses():
     use = ref.valid & (rng.uniform(size=ref.valid.shape) > 0.03)
     use[60:110, 90:140] = False   # the model's box
     r = rng.normal(0.0, 0.01, use.shape)
-    got = wall._solve(ref.basis, ref.normal, ref.valid & ~use, np.where(use, r, 0.0))
+    got = wall._solve(ref.basis, ref.normal, ref.valid, use, r)
     want = normal_lstsq(ref.basis[:, use].T, r[use])
     assert np.allclose(got, want, rtol=1e-8, atol=1e-12)

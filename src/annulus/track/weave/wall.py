@@ -106,17 +106,16 @@ def _basis(gx: np.ndarray, gy: np.ndarray, centre: tuple[float, float]) -> np.nd
     return np.stack([gx, gy, jth, np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys])
 
 
-def _solve(basis: np.ndarray, normal: np.ndarray, left_out: np.ndarray, y: np.ndarray
-           ) -> np.ndarray:
-    """Least squares of `y` (zero off the pixels used) on the basis over the pixels used:
-    the reference's normal matrix less the few valid pixels left out (the model, dust), so
-    that only those are gathered, not the whole picture."""
-    B = basis[:, left_out]
-    rhs = basis.reshape(len(basis), -1) @ y.ravel()
+def _solve(basis: np.ndarray, normal: np.ndarray, valid: np.ndarray, use: np.ndarray,
+           y: np.ndarray) -> np.ndarray:
+    """Least squares of `y` on the basis over the pixels `use` (a part of `valid`, over
+    which `normal` is the basis's normal matrix): that matrix less the few valid pixels
+    left out (the model, dust), so that only those are gathered, not the whole picture."""
+    B = basis[:, valid & ~use]
+    rhs = basis.reshape(len(basis), -1) @ np.where(use, y, 0.0).ravel()
     try:
         return np.linalg.solve(normal - B @ B.T, rhs)
     except np.linalg.LinAlgError:
-        use = y != 0
         return normal_lstsq(basis[:, use].T, y[use])
 
 
@@ -164,8 +163,7 @@ def register(img: np.ndarray, ref: WallReference,
         use = ok & (np.abs(r - m) < 4 * s)
         if np.count_nonzero(use) < 100:
             return None
-        sol = _solve(basis, ref.normal[:len(basis), :len(basis)], ref.valid & ~use,
-                     np.where(use, -r, 0.0))
+        sol = _solve(basis, ref.normal[:len(basis), :len(basis)], ref.valid, use, -r)
         p += sol[:3]
         if abs(sol[0]) + abs(sol[1]) < STEP_DONE:
             break
