@@ -23,6 +23,7 @@ from annulus.world.registry import Model
 
 NOSE_RADIUS_IN = 1.75
 IN_FT = 1.0 / 12.0
+N_AZ = 72   # surface points round the axis (`surface_points`' grid, `around`'s too)
 
 
 def meridian(model: Model, n: int = 24,
@@ -63,7 +64,7 @@ def _surface(model: Model, n_az: int) -> np.ndarray:
     return out
 
 
-def surface_points(model: Model, n_az: int = 72) -> np.ndarray:
+def surface_points(model: Model, n_az: int = N_AZ) -> np.ndarray:
     """Surface points (m, 3), ft, in body axes (x_b, y_b, z_b) about the base centre."""
     return _surface(model, n_az)
 
@@ -101,7 +102,7 @@ def outline_among(cam: Camera, model: Model, cg_ft: np.ndarray, xb: np.ndarray,
     return uv[k].astype(np.float32).astype(float), idx[k]
 
 
-def around(model: Model, idx: np.ndarray, reach: int = 2, n_az: int = 72) -> np.ndarray:
+def around(model: Model, idx: np.ndarray, reach: int = 2, n_az: int = N_AZ) -> np.ndarray:
     """The surface points within `reach` steps of `idx` along the meridian and round the
     axis (`surface_points`' grid): where a hull's vertices can move to when the body moves
     by a small fraction of a pixel."""
