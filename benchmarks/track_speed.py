@@ -10,7 +10,8 @@ on a loaded machine only paired ratios hold. The reader pool is started (and its
 timed) before tracking is timed: annulus-drop starts it once for all its clips.
 
 --stages adds one more one-process tracking run with every reader stage timed (exclusive
-wall seconds a frame: decode, locate, edge fits, light, fiducial, lamps, weave, the rest),
+wall seconds a frame: decode, locate, edge fits, light, fiducial, lamps, weave, the side
+silhouette, the rest),
 with the reader thread off so that the stages add up; the timers' own cost makes that run a
 little slower than the plain ones. CPU seconds (all threads) of decode and tracking are
 printed beside the wall-clock ratios: on a loaded machine they move less.
@@ -45,8 +46,11 @@ STAGES = {
     "fiducial": ("annulus.track.top.frame", ("coarse_param", "measure_fiducial")),
     "lamps": ("annulus.track.marks", ("box_level", "lamp_level")),
     "weave": ("annulus.track.top.measure", ("register", "background_roi")),
+    "silhouette": ("annulus.track.side.measure", ("measure_silhouette",)),
     "clip geometry": ("annulus.track.run", ("analyse_clip",)),
 }
+# a stage's functions looked up in a second module too (the side reader's weave)
+ALSO = [("weave", "annulus.track.side.measure", ("register",))]
 
 
 def _render(out: Path) -> Path:
@@ -80,7 +84,8 @@ def stage_clock():
                     stack[-1][2] += dt
         return g
 
-    with patched([(k, mod, None, names) for k, (mod, names) in STAGES.items()], timed):
+    with patched([(k, mod, None, names) for k, (mod, names) in STAGES.items()]
+                 + [(k, mod, None, names) for k, mod, names in ALSO], timed):
         yield seen
 
 
