@@ -47,7 +47,6 @@ import numpy as np
 import pandas as pd
 
 from annulus.geometry.camera import Camera
-from annulus.geometry.lstsq import normal_lstsq
 from annulus.geometry.silhouette import (
     around,
     body_frame,
@@ -73,24 +72,33 @@ SIDE_COLUMNS = ["frame", "t_s", "status", "cu_px", "cv_px", "sig_cu_px", "sig_cv
 # ---------------------------------------------------------------- image stage
 
 
-def _poly2(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
-    cols = [np.ones_like(u), u, v]
+def _terms(u: np.ndarray, v: np.ndarray, deg: int) -> np.ndarray:
+    """The plane's (deg 1) or quadratic's (deg 2) terms at points (u, v): one row a term."""
+    rows = [np.ones_like(u), u, v]
     if deg >= 2:
-        cols += [u * u, u * v, v * v]
-    return np.column_stack(cols)
+        rows += [u * u, u * v, v * v]
+    return np.stack(rows)
 
 
-def _robust_fit(A: np.ndarray, y: np.ndarray, iters: int = 3, k: float = 3.0):
-    """Least squares with k-sigma rejection; returns (coefficients, residual sigma)."""
-    keep = np.ones(len(y), bool)
-    c, s = np.zeros(A.shape[1]), math.inf
+def _robust_fit(T: np.ndarray, y: np.ndarray, use: np.ndarray | None = None,
+                iters: int = 3, k: float = 3.0):
+    """Least squares of y on the terms T (one row a term) over the points `use` (all by
+    default), with k-sigma rejection; returns (coefficients, residual sigma). The kept
+    points are weights, not a copy: the wall's fit has 12 000 of them a frame."""
+    use = np.ones(len(y), bool) if use is None else use
+    keep = use
+    c, s = np.zeros(len(T)), math.inf
     for _ in range(iters):
-        if keep.sum() < A.shape[1] + 2:
+        if keep.sum() < len(T) + 2:
             break
-        c = normal_lstsq(A[keep], y[keep])
-        r = y - A @ c
-        s = 1.4826 * float(np.median(np.abs(r[keep]))) + 1e-6
-        keep = np.abs(r) < k * s
+        Tw = T * keep
+        try:
+            c = np.linalg.solve(Tw @ T.T, Tw @ y)
+        except np.linalg.LinAlgError:
+            c = np.linalg.lstsq(T[:, keep].T, y[keep], rcond=None)[0]
+        r = np.abs(y - c @ T)
+        s = 1.4826 * float(np.median(r[keep])) + 1e-6
+        keep = (r < k * s) & use
     return c, s
 
 
@@ -102,10 +110,14 @@ class WallLevel:
     scale: float
     u0: int
 
-    def at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Level at picture pixels (u relative to the picture's first column)."""
-        return (_poly2(np.ravel(u) * self.scale, np.ravel(v) * self.scale, 2)
-                @ self.coef).reshape(np.shape(u))
+    def grid(self, ua: int, ub: int, va: int, vb: int) -> np.ndarray:
+        """Level over rows va..vb-1 and columns ua..ub-1 of the picture (u relative to its
+        first column), term by term on the row and column coordinates: a window's design
+        matrix would cost more than the rest of the frame's reading."""
+        c0, c1, c2, c3, c4, c5 = self.coef
+        u = np.arange(ua, ub) * self.scale
+        v = (np.arange(va, vb) * self.scale)[:, None]
+        return (c0 + u * (c1 + c3 * u)) + v * ((c2 + c4 * u) + c5 * v)
 
 
 def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | None:
@@ -122,20 +134,20 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
         return None
     P, sc = _block_design(h, w)
     ok = np.abs(blocks - med) < 0.15 * med
-    c, _ = _robust_fit(P[ok.ravel()], blocks[ok])
-    return WallLevel(c, sc, 0), blocks, (P @ c).reshape(hb, wb)
+    c, _ = _robust_fit(P, blocks.ravel(), ok.ravel())
+    return WallLevel(c, sc, 0), blocks, (c @ P).reshape(hb, wb)
 
 
 @functools.lru_cache(maxsize=8)
 def _block_design(h: int, w: int) -> tuple[np.ndarray, float]:
-    """The level's quadratic at every block centre of an h x w picture (row-major) and the
+    """The level's quadratic's terms at every block centre of an h x w picture (row-major) and the
     coordinate scale: the same for every frame of a clip."""
     hb, wb = h // BLOCK_PX, w // BLOCK_PX
     vb, ub = np.mgrid[0:hb, 0:wb]
     ub = (ub + 0.5) * BLOCK_PX - 0.5
     vb = (vb + 0.5) * BLOCK_PX - 0.5
     sc = 1.0 / max(h, w)
-    P = _poly2(ub.ravel() * sc, vb.ravel() * sc, 2)
+    P = _terms(ub.ravel() * sc, vb.ravel() * sc, 2)
     P.setflags(write=False)
     return P, sc
 
@@ -175,9 +187,8 @@ def _candidates(pic: np.ndarray, lev: WallLevel, blocks: np.ndarray, bl: np.ndar
                                                    cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
         xa, xb = max((x - 2) * BLOCK_PX, 0), min((x + ww + 2) * BLOCK_PX, w)
         ya, yb = max((y - 2) * BLOCK_PX, 0), min((y + hh + 2) * BLOCK_PX, h)
-        vv, uu = np.mgrid[ya:yb, xa:xb]
         win = pic[ya:yb, xa:xb]
-        dark = (win < lev.at(uu, vv) * (0.5 * (1.0 + SIL_RATIO))).astype(np.uint8)
+        dark = (win < lev.grid(xa, xb, ya, yb) * (0.5 * (1.0 + SIL_RATIO))).astype(np.uint8)
         m, lab2, st2, _ = cv2.connectedComponentsWithStats(dark, connectivity=8)
         if m <= 1:
             continue
@@ -281,27 +292,29 @@ def measure_silhouette(img: np.ndarray, picture_columns: tuple[int, int]) -> Sil
         comp[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
     k = 2 * BLUR_REACH_PX + 1
     near = cv2.dilate(body, np.ones((k, k), np.uint8)).astype(bool)
-    vv, uu = np.mgrid[ya:yb, xa:xb].astype(float)
     ring = ~near
     if ring.sum() < 20:
         return Silhouette("no_model")
-    wall = lev.at(uu, vv)
+    u = np.arange(xa, xb, dtype=float)
+    v = np.arange(ya, yb, dtype=float)
+    wall = lev.grid(xa, xb, ya, yb)
     # the wall under the model: a plane through the ring, relative to the smooth level
     rel = roi / wall
-    c, s = _robust_fit(_poly2(uu[ring], vv[ring], 1), rel[ring])
-    w_roi = wall * (_poly2(uu.ravel(), vv.ravel(), 1) @ c).reshape(roi.shape)
+    rr, cr = np.nonzero(ring)
+    c, s = _robust_fit(_terms(u[cr], v[rr], 1), rel[rr, cr])
+    w_roi = wall * ((c[0] + c[1] * u) + c[2] * v[:, None])
     sil = SIL_RATIO * float(w_roi[near].mean())
     contrast = w_roi - sil
     cov = np.where(near, np.clip((w_roi - roi) / contrast, -0.5, 1.5), 0.0)
     area = float(cov.sum())
     if area < MIN_AREA_PX / 2:
         return Silhouette("no_model")
-    U, V = uu + u0, vv
-    cu, cv = float((cov * U).sum() / area), float((cov * V).sum() / area)
+    U = u + u0   # full-frame columns; the moments by row and column sums
+    cu, cv = float(cov.sum(0) @ U) / area, float(cov.sum(1) @ v) / area
     # noise: the ring's scatter (in coverage units) over the pixels summed
     sc = s * float(np.mean(wall)) / float(contrast.mean())
-    su = sc * math.sqrt(float(((U[near] - cu) ** 2).sum())) / area
-    sv = sc * math.sqrt(float(((V[near] - cv) ** 2).sum())) / area
+    su = sc * math.sqrt(float(near.sum(0) @ (U - cu) ** 2)) / area
+    sv = sc * math.sqrt(float(near.sum(1) @ (v - cv) ** 2)) / area
     cut = (ya == 0 and near[0].any()) or (yb == h and near[-1].any()) or \
         (xa == 0 and near[:, 0].any()) or (xb == wpic and near[:, -1].any())
     rows = np.flatnonzero(body.any(1))
