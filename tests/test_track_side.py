@@ -342,3 +342,61 @@ def test_a_placement_steps_outline_is_the_full_hulls(profile, tilt_deg):
     for step in [0.0, 0.002, -0.001, 0.004, 0.05, -0.003]:
         P = P + step * np.array([0.3, 1.0, -0.7])
         assert np.array_equal(shape(P), outline(cam, M3, P, xb))
+
+
+def test_the_walls_level_on_a_grid_is_its_quadratic_and_the_weighted_fit_the_subsets():
+    """`WallLevel.grid` (term by term on the rows and columns) is the quadratic evaluated
+    pixel by pixel, and `_robust_fit` over the points `use` (weights) is the fit of those
+    points alone, down to the rejection: a dark blob of outliers among them is left out."""
+    from annulus.track.side.silhouette import WallLevel, _robust_fit, _terms
+
+    rng = np.random.default_rng(3)
+    coef = np.array([150.0, -20.0, 12.0, 30.0, -8.0, 25.0])
+    lev = WallLevel(coef, 1.0 / 800, 0)
+    vv, uu = np.mgrid[40:90, 300:380]
+    direct = (coef @ _terms(uu.ravel() / 800.0, vv.ravel() / 800.0, 2)).reshape(uu.shape)
+    assert np.allclose(lev.grid(300, 380, 40, 90), direct, rtol=0, atol=1e-10)
+
+    u, v = rng.uniform(0, 1, 3000), rng.uniform(0, 1, 3000)
+    T = _terms(u, v, 2)
+    y = coef @ T + rng.normal(0, 0.5, u.size)
+    y[:200] -= 60.0                       # the model's blocks
+    use = rng.uniform(size=u.size) < 0.7  # what the caller lets in
+    c, s = _robust_fit(T, y, use)
+    c_sub, s_sub = _robust_fit(T[:, use], y[use])
+    assert np.allclose(c, c_sub, rtol=0, atol=1e-9) and abs(s - s_sub) < 1e-12
+    assert np.allclose(c, coef, atol=2.0) and abs(s / 0.5 - 1) < 0.1
+
+
+@pytest.mark.parametrize("profile,tilt_deg,cut", [("side356", 0.0, False),
+                                                  ("side154", 6.0, False),
+                                                  ("side356", 3.0, True),
+                                                  ("side154", 0.0, True)])
+def test_a_placement_finds_the_cg_within_its_tolerance(profile, tilt_deg, cut):
+    """Placed from its outline's centroid in the plane through it, the c.g.'s image comes
+    back within PLACE_TOL_PX of the truth, on a whole outline and on one the picture's top
+    edge cuts through its upper third (there the centroid follows the c.g. by about 0.4
+    only: the plain fixed-point step's 6 steps had left 0.2 px); and from the outline's
+    edges as `silhouette_edges` would give them."""
+    from annulus.track.side.silhouette import PLACE_TOL_PX, outline_edges
+
+    cam = Camera.from_spec(camera_profile(profile))
+    th = math.radians(tilt_deg)
+    xb = np.array([math.sin(th) * 0.6, math.sin(th) * 0.8, -math.cos(th)])
+    P = np.array([0.3, -0.4, float(profile[4:]) + 1.0])
+    poly = outline(cam, M3, P, xb)
+    rect = None
+    if cut:
+        v0 = float(poly[:, 1].min() + 0.3 * np.ptp(poly[:, 1]))
+        rect, poly = (-1e9, 1e9, v0, 1e9), clip_rect(poly, -1e9, 1e9, v0, 1e9)
+    _, cu, cv = moments(poly)
+    placed = place_cg(cam, M3, cu, cv, P, xb, rect)
+    assert placed is not None
+    assert np.linalg.norm(placed[2] - cam.project(P)) < PLACE_TOL_PX
+    if cut:
+        return
+    ub, band = cu, 0.3 * float(np.ptp(poly[:, 0]))
+    edges = outline_edges(poly, ub, band, cv)
+    start = P + np.array([0.0, 0.0, 0.01])   # 0.01 ft above: where the centroid put it
+    Pe = place_cg_edges(cam, M3, edges, (ub, cv), band, P, xb, start)
+    assert np.linalg.norm(cam.project(Pe) - cam.project(P)) < PLACE_TOL_PX

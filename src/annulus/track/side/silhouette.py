@@ -98,7 +98,10 @@ def _robust_fit(T: np.ndarray, y: np.ndarray, use: np.ndarray | None = None,
             c = np.linalg.lstsq(T[:, keep].T, y[keep], rcond=None)[0]
         r = np.abs(y - c @ T)
         s = 1.4826 * float(np.median(r[keep])) + 1e-6
-        keep = (r < k * s) & use
+        new = (r < k * s) & use
+        if np.array_equal(new, keep):
+            break   # the next pass would give the same c and s
+        keep = new
     return c, s
 
 
@@ -127,7 +130,7 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
     h, w = pic.shape
     hb, wb = h // BLOCK_PX, w // BLOCK_PX
     # block means (area interpolation by a whole factor is exactly that)
-    blocks = cv2.resize(np.ascontiguousarray(pic[:hb * BLOCK_PX, :wb * BLOCK_PX], np.float32),
+    blocks = cv2.resize(pic[:hb * BLOCK_PX, :wb * BLOCK_PX].astype(np.float32, copy=False),
                         (wb, hb), interpolation=cv2.INTER_AREA).astype(np.float64)
     med = float(np.median(blocks))
     if not 30.0 < med < 250.0:
@@ -365,27 +368,57 @@ def outline_steps(cam: Camera, model: Model, xb: np.ndarray):
     return shape
 
 
+PLACE_TOL_PX = 2e-4   # error a placement may leave: a fortieth of the centroid's noise (rows)
+
+
+def _placed(step: float, last: float) -> bool:
+    """Whether a placement's iteration is done after a step of `step` px (the one before:
+    `last`): the steps shrink at least geometrically, at the rate r = step / last, so the
+    error left is at most step r / (1 - r); tested when there is a rate to go by."""
+    if step < 1e-4:
+        return True
+    if not math.isfinite(last):
+        return False
+    r = step / last
+    return r < 1.0 and step * r < PLACE_TOL_PX * (1.0 - r)
+
+
 def place_cg(cam: Camera, model: Model, cu: float, cv: float, p0: np.ndarray,
              xb: np.ndarray, rect: tuple[float, float, float, float] | None = None,
-             iters: int = 6, shape=None) -> tuple[np.ndarray, float, np.ndarray] | None:
+             iters: int = 8, shape=None) -> tuple[np.ndarray, float, np.ndarray] | None:
     """The c.g. position in the vertical plane through p0 facing the camera whose outline's
     centroid is (cu, cv). Returns (position ft, predicted area px, c.g. image point) or None.
     `rect` (u0, u1, v0, v1) clips the outline as the picture's edge clips the silhouette;
-    `shape`: the outline at a c.g. (default `outline_steps`'s)."""
+    `shape`: the outline at a c.g. (default `outline_steps`'s).
+
+    The c.g.'s image is moved by the centroid's miss through the centroid's response to it,
+    learnt from the steps (Broyden's update, from the identity): a whole outline's centroid
+    moves almost as the c.g.'s image does, but one the picture's edge cuts moves by a part
+    only, and the plain fixed-point step would take tens of steps there."""
     n = sight_normal(cam)
     shape = shape or outline_steps(cam, model, xb)
-    g = np.array([cu, cv], float)
+    target = np.array([cu, cv], float)
+    g = target.copy()
     P = _on_plane(cam, g, n, p0)
-    area = math.nan
+    area, last, J, before = math.nan, math.inf, np.eye(2), None
     for _ in range(iters):
         area, mu, mv = _model_centroid(shape, P, rect)
         if not (area > 0 and math.isfinite(mu)):
             return None
-        d = np.array([cu - mu, cv - mv])
-        g = g + d
+        d = target - (mu, mv)
+        if before is not None:
+            s, d0 = before
+            J += np.outer((d0 - d) - J @ s, s) / float(s @ s)
+        try:
+            s = np.linalg.solve(J, d)
+        except np.linalg.LinAlgError:
+            s, J = d, np.eye(2)
+        g = g + s
         P = _on_plane(cam, g, n, p0)
-        if float(np.hypot(*d)) < 1e-4:
+        step = float(np.hypot(*s))
+        if _placed(step, last):
             break
+        last, before = step, (s, d)
     area, _, _ = _model_centroid(shape, P, rect)
     return P, area, g
 
@@ -440,6 +473,7 @@ def place_cg_edges(cam: Camera, model: Model, edge_uv: tuple[float, float],
     shape = shape or outline_steps(cam, model, xb)
     P = np.asarray(start, float)
     g = cam.project(P)
+    last = math.inf
     for _ in range(iters):
         pu, pv = outline_edges(shape(P), at_uv[0], band, at_uv[1])
         if not (math.isfinite(pu) and math.isfinite(pv)):
@@ -447,8 +481,10 @@ def place_cg_edges(cam: Camera, model: Model, edge_uv: tuple[float, float],
         d = np.array([edge_uv[0] - pu, edge_uv[1] - pv])
         g = g + d
         P = _on_plane(cam, g, n, p0)
-        if float(np.hypot(*d)) < 1e-4:
+        step = float(np.hypot(*d))
+        if _placed(step, last):
             break
+        last = step
     return P
 
 
