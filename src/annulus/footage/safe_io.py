@@ -114,17 +114,23 @@ def read_input(path: str | Path, cap: int, what: str = "file") -> bytes:
     except OSError as e:
         raise InputError(f"cannot read ({e.strerror})", shown(path)) from None
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):  # swapped since the check
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):  # swapped since the check
             raise InputError(f"not a regular file, expected a {what}", shown(path))
-        chunks, n = [], 0
+        # one read of the whole file (a regular file's short read is its end: no second
+        # call to find it, each of which hands the interpreter to another thread and back)
+        chunks, n, want = [], 0, min(st.st_size, cap) + 1
         while True:
-            b = os.read(fd, 1 << 20)
+            b = os.read(fd, want)
             if not b:
                 break
             n += len(b)
             if n > cap:
                 raise InputError(f"too large for a {what} (at most {cap} bytes)", shown(path))
             chunks.append(b)
+            if len(b) < want:
+                break
+            want = 1 << 20   # it grew since fstat: on to the cap
     except OSError as e:
         raise InputError(f"cannot read ({e.strerror})", shown(path)) from None
     finally:

@@ -89,13 +89,15 @@ def _early(frame: Frame, job: _Job, weave: bool) -> dict:
 def _measured(frames, job: _Job):
     """(frame, row, JPEG) for each of `frames` in order, decoded ahead in a reader thread,
     each run of `CHUNK` frames measured from no prior."""
-    # The gate weave's patch searches go to the reader thread when it has time to spare
-    # (a frame waiting) and the frames show the model; the results are the same either way.
+    # The reader thread takes on the mark levels and (the frames showing the model) the gate
+    # weave's patch searches only when it has time to spare (a frame waiting: the readers
+    # are the slower); when decoding is the slower (a side clip) they are done here. The
+    # results are the same either way.
     weave = [False]
     prior = None
 
     def ahead(fr, spare):
-        return _early(fr, job, spare and weave[0])
+        return _early(fr, job, weave[0]) if spare else None
 
     for i, (fr, early) in enumerate(prefetched(frames, work=ahead)):
         if i % CHUNK == 0:   # (a video's last run may go on past CHUNK frames)
