@@ -293,34 +293,65 @@ class Trajectory:
         return self.y[:, 10:13]
 
     def states_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Interpolated (r, v, R, omega_b) at the given times (clipped to the run).
-        Positions by cubic Hermite (v is r's derivative), attitude by normalised lerp."""
-        times = np.clip(np.asarray(times, float), self.t[0], self.t[-1])
-        dt = self.params.dt_s
-        i = np.minimum((times / dt).astype(int), len(self.t) - 2)
-        s = ((times - self.t[i]) / dt)[..., None]
-        y0, y1 = self.y[i], self.y[i + 1]
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        r = h00 * y0[:, 0:3] + h10 * dt * y0[:, 3:6] + h01 * y1[:, 0:3] + h11 * dt * y1[:, 3:6]
-        v = (1 - s) * y0[:, 3:6] + s * y1[:, 3:6]
-        sgn = np.sign(np.sum(y0[:, 6:10] * y1[:, 6:10], axis=-1, keepdims=True))
-        q0, q1 = y0[:, 6:10], y1[:, 6:10] * sgn
-        # cubic Hermite on the quaternion too (q' = ½ q ⊗ ω_b), then normalised: a lerp
-        # would err by ~(ω dt)²/8 at the spin rates here, a visible 1e-3 deg at 4 ms.
-        q = (h00 * q0 + h10 * dt * _qdot(q0, y0[:, 10:13])
-             + h01 * q1 + h11 * dt * _qdot(q1, y1[:, 10:13]))
-        q /= np.linalg.norm(q, axis=-1, keepdims=True)
-        w = (1 - s) * y0[:, 10:13] + s * y1[:, 10:13]
-        return r, v, quat_to_matrix(q), w
+        """Interpolated (r, v, R, omega_b) at the given times (1-D; clipped to the run).
+        Positions by cubic Hermite (v is r's derivative), attitude by cubic Hermite on the
+        quaternion (q' = ½ q ⊗ ω_b), normalised: a lerp would err by ~(ω dt)²/8 at the spin
+        rates here, a visible 1e-3 deg at 4 ms. Compiled: a fit's every trial calls it
+        twice, and in numpy it cost a third of the trial's simulation."""
+        times = np.ascontiguousarray(times, float).reshape(-1)
+        m = len(times)
+        r, v, w = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
+        R = np.empty((m, 3, 3))
+        _states_at(self.y, self.t, self.params.dt_s, times, r, v, R, w)
+        return r, v, R, w
 
 
-def _qdot(q: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """q' = ½ q ⊗ (0, ω_b) for (w, x, y, z) quaternions, as the integrator's right side."""
-    qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    ox, oy, oz = w[:, 0], w[:, 1], w[:, 2]
-    return 0.5 * np.stack([-qx * ox - qy * oy - qz * oz, qw * ox + qy * oz - qz * oy,
-                           qw * oy + qz * ox - qx * oz, qw * oz + qx * oy - qy * ox], axis=-1)
+@nb.njit(cache=True)
+def _states_at(y, t, dt, times, r, v, R, w):
+    n = y.shape[0]
+    t0, t1 = t[0], t[n - 1]
+    q = np.empty(4)
+    d0 = np.empty(4)
+    d1 = np.empty(4)
+    for k in range(times.shape[0]):
+        tk = min(max(times[k], t0), t1)
+        i = min(int(tk / dt), n - 2)
+        s = (tk - t[i]) / dt
+        s2, s3 = s * s, s * s * s
+        h00, h10 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s
+        h01, h11 = -2 * s3 + 3 * s2, s3 - s2
+        a, b = y[i], y[i + 1]
+        for j in range(3):
+            r[k, j] = h00 * a[j] + h10 * dt * a[3 + j] + h01 * b[j] + h11 * dt * b[3 + j]
+            v[k, j] = (1 - s) * a[3 + j] + s * b[3 + j]
+            w[k, j] = (1 - s) * a[10 + j] + s * b[10 + j]
+        dot = a[6] * b[6] + a[7] * b[7] + a[8] * b[8] + a[9] * b[9]
+        sgn = 1.0 if dot > 0 else (-1.0 if dot < 0 else 0.0)
+        _qdot1(a[6], a[7], a[8], a[9], a[10], a[11], a[12], 1.0, d0)
+        _qdot1(b[6], b[7], b[8], b[9], b[10], b[11], b[12], sgn, d1)
+        for j in range(4):
+            q[j] = h00 * a[6 + j] + h10 * dt * d0[j] + h01 * sgn * b[6 + j] + h11 * dt * d1[j]
+        qn = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        qw, qx, qy, qz = q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn
+        R[k, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
+        R[k, 0, 1] = 2 * (qx * qy - qw * qz)
+        R[k, 0, 2] = 2 * (qx * qz + qw * qy)
+        R[k, 1, 0] = 2 * (qx * qy + qw * qz)
+        R[k, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
+        R[k, 1, 2] = 2 * (qy * qz - qw * qx)
+        R[k, 2, 0] = 2 * (qx * qz - qw * qy)
+        R[k, 2, 1] = 2 * (qy * qz + qw * qx)
+        R[k, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+
+
+@nb.njit(cache=True)
+def _qdot1(qw, qx, qy, qz, ox, oy, oz, sgn, out):
+    """q' = ½ (sgn q) ⊗ (0, ω_b) for one (w, x, y, z) quaternion, as the integrator's."""
+    qw, qx, qy, qz = sgn * qw, sgn * qx, sgn * qy, sgn * qz
+    out[0] = 0.5 * (-qx * ox - qy * oy - qz * oz)
+    out[1] = 0.5 * (qw * ox + qy * oz - qz * oy)
+    out[2] = 0.5 * (qw * oy + qz * ox - qx * oz)
+    out[3] = 0.5 * (qw * oz + qx * oy - qy * ox)
 
 
 def simulate(sp: SimParams, stop_at_net: bool = True) -> Trajectory:
