@@ -319,3 +319,18 @@ def test_strategies_reach_the_readers():
             p.write_text(tomli_w.dumps(doc))
             assert read_manifest(p, check_clips=False).id == "d"
     assert tomllib.loads(tomli_w.dumps({"x": math.inf}))["x"] == math.inf
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=60),
+       st.sampled_from([np.float64, np.float32]), st.booleans())
+def test_the_readers_median_is_numpys(values, dtype, square):
+    """`annulus.track.order.median` (one selection) is np.median's value on finite data of
+    any length, odd or even, ties included, and on a 2-D array taken whole."""
+    from annulus.track.order import median
+
+    x = np.asarray(values + values[: len(values) // 3], dtype)   # ties
+    if square and x.size >= 4:
+        x = x[: x.size // 2 * 2].reshape(2, -1)
+    assert median(x) == float(np.median(x.astype(np.float64)))   # the midpoint in double
+    assert math.isnan(median(np.empty(0)))

@@ -54,6 +54,7 @@ from annulus.geometry.silhouette import (
     moments,
     outline_among,
 )
+from annulus.track.order import median
 from annulus.track.weave import unweave
 from annulus.world.registry import WORLD, Model
 
@@ -97,7 +98,7 @@ def _robust_fit(T: np.ndarray, y: np.ndarray, use: np.ndarray | None = None,
         except np.linalg.LinAlgError:
             c = np.linalg.lstsq(T[:, keep].T, y[keep], rcond=None)[0]
         r = np.abs(y - c @ T)
-        s = 1.4826 * float(np.median(r[keep])) + 1e-6
+        s = 1.4826 * median(r[keep]) + 1e-6
         new = (r < k * s) & use
         if np.array_equal(new, keep):
             break   # the next pass would give the same c and s
@@ -132,7 +133,7 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
     # block means (area interpolation by a whole factor is exactly that)
     blocks = cv2.resize(pic[:hb * BLOCK_PX, :wb * BLOCK_PX].astype(np.float32, copy=False),
                         (wb, hb), interpolation=cv2.INTER_AREA).astype(np.float64)
-    med = float(np.median(blocks))
+    med = median(blocks)
     if not 30.0 < med < 250.0:
         return None
     P, sc = _block_design(h, w)
@@ -251,7 +252,7 @@ def silhouette_edges(roi: np.ndarray, w_roi: np.ndarray, body: np.ndarray,
     inner = dist >= min(float(BLUR_REACH_PX), 0.8 * float(dist.max()))
     if inner.sum() < 5:
         return nan3
-    ratio = float(np.median(roi[inner] / w_roi[inner]))
+    ratio = median(roi[inner] / w_roi[inner])
     if not 0.0 <= ratio < 0.6:
         return nan3
     c = np.where(near, (w_roi - roi) / (w_roi * (1.0 - ratio)), 0.0)

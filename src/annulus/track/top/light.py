@@ -29,6 +29,7 @@ import numba as nb
 import numpy as np
 from scipy.special import ndtr
 
+from annulus.track.order import median
 from annulus.track.top.ellipse import Ellipse
 
 HALO_SIGMA_PX = 4.0
@@ -450,7 +451,7 @@ def measure_light(image: np.ndarray, inner: Ellipse, *, edge_blur_px: float = 1.
         search = search.astype(bool)
         if not search.any():
             search = usable
-    base = float(np.median(roi[usable])) if interior_dn is None else float(interior_dn)
+    base = median(roi[usable]) if interior_dn is None else float(interior_dn)
     sm = cv2.GaussianBlur(roi, (0, 0), 1.0)
     # a vertical scratch across the hole is bright in whole columns; the light is not
     col = np.where(search, sm, np.nan)[::4]

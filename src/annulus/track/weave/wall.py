@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from annulus.geometry.lstsq import normal_lstsq
+from annulus.track.order import median
 
 DOWN = 4
 SMOOTH_PX = 1.0
@@ -77,7 +78,7 @@ def reference(img: np.ndarray, picture_columns: tuple[int, int],
     """The registration reference from a frame without the model (bright spots left out)."""
     u0, u1 = picture_columns
     d = _down(img[:, u0:u1])
-    med = float(np.median(d))
+    med = median(d)
     if not 30.0 < med < 250.0:
         return None
     d = d / med
@@ -135,7 +136,7 @@ def register(img: np.ndarray, ref: WallReference,
         a0, b0 = _to_down(box[0], box[2], ref.u0)
         a1, b1 = _to_down(box[1], box[3], ref.u0)
         ok[max(int(b0) - 2, 0):max(int(b1) + 3, 0), max(int(a0) - 2, 0):max(int(a1) + 3, 0)] = False
-    med = float(np.median(d[ok])) if ok.any() else 0.0
+    med = median(d[ok]) if ok.any() else 0.0
     if not med > 0:
         return None
     d = d / med
@@ -158,8 +159,8 @@ def register(img: np.ndarray, ref: WallReference,
             bad = np.convolve(np.abs(col - np.median(col)) > 4 * s, np.ones(3), "same") > 0
             ok &= ~bad[None, :]
         rs = r[ok]
-        m = float(np.median(rs))
-        s = 1.4826 * float(np.median(np.abs(rs - m))) + 1e-9
+        m = median(rs)
+        s = 1.4826 * median(np.abs(rs - m)) + 1e-9
         use = ok & (np.abs(r - m) < 4 * s)
         if np.count_nonzero(use) < 100:
             return None
