@@ -2,6 +2,7 @@
 exactly as a body under gravity alone."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -51,3 +52,24 @@ def test_torque_free_symmetric_top_keeps_its_spin():
     rate = np.polyfit(tr.t, np.unwrap(np.angle(wt)), 1)[0]
     expect = (m.Ix_slug_ft2 - m.I_slug_ft2) / m.I_slug_ft2 * tr.omega_b[0, 0]
     assert rate == pytest.approx(expect, rel=1e-6)
+
+
+def test_states_between_steps_are_the_finer_runs():
+    """`states_at` on the run's own grid gives its states exactly; between the grid points
+    it gives a run at a quarter of the step: position and velocity to rounding (free of
+    aerodynamics the fall is a parabola, which the Hermite cubic holds exactly), attitude to
+    the two runs' own difference at the grid points (1e-8; a lerp of the quaternion would
+    be off by 1e-4 at 8 rad/s), the body rates to their lerp's (omega dt)^2 / 8 omega."""
+    from annulus.physics.rigid import quat_to_matrix
+
+    sp, tr = _free(dt_s=0.004, t_max_s=1.0)
+    k = np.arange(0, len(tr.t), 7)
+    r, v, R, w = tr.states_at(tr.t[k])
+    assert np.array_equal(r, tr.r[k]) and np.array_equal(v, tr.v[k])
+    assert np.allclose(R, quat_to_matrix(tr.y[k, 6:10]), rtol=0, atol=1e-15)
+    assert np.array_equal(w, tr.omega_b[k])
+    fine = simulate(replace(sp, dt_s=0.001))
+    t = tr.t[:-1][k[:-1]] + 0.002                      # midway between two steps
+    got, want = tr.states_at(t), fine.states_at(t)     # fine's grid holds these times
+    for a, b, tol in zip(got, want, (1e-11, 1e-11, 3e-8, 1e-3)):
+        assert np.max(np.abs(a - b)) < tol

@@ -8,8 +8,9 @@ import numpy as np
 def median(x: np.ndarray) -> float:
     """The median of the finite values x (any shape, taken whole), as np.median gives it:
     by one selection of the middle element (and the largest below it for an even count).
-    np.median selects two middles and the maximum at once, five to ten times slower on the
-    40 000 pixels of a side frame's weave."""
+    np.median selects two middles and the maximum at once, several times slower on the
+    40 000 pixels of a side frame's weave (its stage in `benchmarks/track_speed.py
+    --stages`: 1.28 -> 0.75 ms a frame of the demo's side154)."""
     a = np.ravel(x)
     n = a.size
     if n == 0:
