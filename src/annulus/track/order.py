@@ -1,7 +1,9 @@
-"""Order statistics for the per-frame readers."""
+"""Order statistics for the per-frame readers: `median` for large arrays (a frame's
+pixels), `small_median` for the short ones a frame has many of (sectors, rows)."""
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -18,3 +20,10 @@ def median(x: np.ndarray) -> float:
     h = n // 2
     p = np.partition(a, h)
     return float(p[h]) if n % 2 else 0.5 * (float(p[h]) + float(p[:h].max()))
+
+
+@nb.njit(cache=True)
+def small_median(x):
+    """np.median of a 1-D array, compiled: no per-call overhead on a few hundred values
+    (numba's own selection is slower than numpy's on tens of thousands: `median`)."""
+    return np.median(x)

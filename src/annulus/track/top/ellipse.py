@@ -30,6 +30,8 @@ from dataclasses import dataclass, field, replace
 import numba as nb
 import numpy as np
 
+from annulus.track.order import small_median as median
+
 SQRT_2PI = math.sqrt(2.0 * math.pi)
 MAX_REJECTED = 0.2   # sectors that lost more of their pixels to the robust weights are dropped
 
@@ -142,12 +144,6 @@ class EllipseFit:
 
 # --------------------------------------------------------------------------------------------
 # compiled kernels: band sampling, per-sector step fits, ellipse residuals
-
-@nb.njit(cache=True)
-def median(x):
-    """Median of a 1-D array (compiled: no per-call overhead on small arrays)."""
-    return np.median(x)
-
 
 @nb.njit(cache=True)
 def _solve_spd(A, b):

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from annulus.track.top.ellipse import Ellipse, median
+from annulus.track.order import small_median as median
+from annulus.track.top.ellipse import Ellipse
 
 R_OUT_IN = 7.0
 BAR_HALF_W_IN = 0.3

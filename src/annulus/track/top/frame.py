@@ -20,7 +20,8 @@ from dataclasses import asdict, dataclass, replace
 import cv2
 import numpy as np
 
-from annulus.track.top.ellipse import Ellipse, EllipseFit, fit_edge, median
+from annulus.track.order import small_median as median
+from annulus.track.top.ellipse import Ellipse, EllipseFit, fit_edge
 from annulus.track.top.fiducial import Fiducial, coarse_param, measure_fiducial
 from annulus.track.top.light import Light, edge_step, measure_light
 from annulus.track.top.locate import Location, has_new_bright, locate, reduce_picture
