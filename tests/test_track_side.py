@@ -352,7 +352,7 @@ def test_the_walls_level_on_a_grid_is_its_quadratic_and_the_weighted_fit_the_sub
 
     rng = np.random.default_rng(3)
     coef = np.array([150.0, -20.0, 12.0, 30.0, -8.0, 25.0])
-    lev = WallLevel(coef, 1.0 / 800, 0)
+    lev = WallLevel(coef, 1.0 / 800)
     vv, uu = np.mgrid[40:90, 300:380]
     direct = (coef @ _terms(uu.ravel() / 800.0, vv.ravel() / 800.0, 2)).reshape(uu.shape)
     assert np.allclose(lev.grid(300, 380, 40, 90), direct, rtol=0, atol=1e-10)

@@ -217,11 +217,7 @@ def _rhs(t, y, a, I, Iinv, out):
     out[4] = (R10 * Fx + R11 * Fy + R12 * Fz) / m
     out[5] = (R20 * Fx + R21 * Fy + R22 * Fz) / m - a[1]
     # quaternion kinematics, q̇ = ½ q ⊗ (0, ω)
-    qw, qx, qy, qz = y[6], y[7], y[8], y[9]
-    out[6] = 0.5 * (-qx * ox - qy * oy - qz * oz)
-    out[7] = 0.5 * (qw * ox + qy * oz - qz * oy)
-    out[8] = 0.5 * (qw * oy + qz * ox - qx * oz)
-    out[9] = 0.5 * (qw * oz + qx * oy - qy * ox)
+    _qdot1(y[6], y[7], y[8], y[9], ox, oy, oz, 1.0, out[6:10])
     # Euler: I ω̇ = M - ω × I ω
     hx = I[0, 0] * ox + I[0, 1] * oy + I[0, 2] * oz
     hy = I[1, 0] * ox + I[1, 1] * oy + I[1, 2] * oz
@@ -297,17 +293,16 @@ class Trajectory:
         Positions by cubic Hermite (v is r's derivative), attitude by cubic Hermite on the
         quaternion (q' = ½ q ⊗ ω_b), normalised: a lerp would err by ~(ω dt)²/8 at the spin
         rates here, a visible 1e-3 deg at 4 ms. Compiled: a fit's every trial calls it
-        twice, and in numpy it cost a third of the trial's simulation."""
+        twice."""
         times = np.ascontiguousarray(times, float).reshape(-1)
         m = len(times)
-        r, v, w = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3))
-        R = np.empty((m, 3, 3))
-        _states_at(self.y, self.t, self.params.dt_s, times, r, v, R, w)
-        return r, v, R, w
+        r, v, w, q = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
+        _states_at(self.y, self.t, self.params.dt_s, times, r, v, q, w)
+        return r, v, quat_to_matrix(q), w
 
 
 @nb.njit(cache=True)
-def _states_at(y, t, dt, times, r, v, R, w):
+def _states_at(y, t, dt, times, r, v, Q, w):
     n = y.shape[0]
     t0, t1 = t[0], t[n - 1]
     q = np.empty(4)
@@ -332,21 +327,14 @@ def _states_at(y, t, dt, times, r, v, R, w):
         for j in range(4):
             q[j] = h00 * a[6 + j] + h10 * dt * d0[j] + h01 * sgn * b[6 + j] + h11 * dt * d1[j]
         qn = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        qw, qx, qy, qz = q[0] / qn, q[1] / qn, q[2] / qn, q[3] / qn
-        R[k, 0, 0] = 1 - 2 * (qy * qy + qz * qz)
-        R[k, 0, 1] = 2 * (qx * qy - qw * qz)
-        R[k, 0, 2] = 2 * (qx * qz + qw * qy)
-        R[k, 1, 0] = 2 * (qx * qy + qw * qz)
-        R[k, 1, 1] = 1 - 2 * (qx * qx + qz * qz)
-        R[k, 1, 2] = 2 * (qy * qz - qw * qx)
-        R[k, 2, 0] = 2 * (qx * qz - qw * qy)
-        R[k, 2, 1] = 2 * (qy * qz + qw * qx)
-        R[k, 2, 2] = 1 - 2 * (qx * qx + qy * qy)
+        for j in range(4):
+            Q[k, j] = q[j] / qn
 
 
 @nb.njit(cache=True)
 def _qdot1(qw, qx, qy, qz, ox, oy, oz, sgn, out):
-    """q' = ½ (sgn q) ⊗ (0, ω_b) for one (w, x, y, z) quaternion, as the integrator's."""
+    """q' = ½ (sgn q) ⊗ (0, ω_b) for one (w, x, y, z) quaternion (the integrator's right
+    side, and the interpolation's end slopes)."""
     qw, qx, qy, qz = sgn * qw, sgn * qx, sgn * qy, sgn * qz
     out[0] = 0.5 * (-qx * ox - qy * oy - qz * oz)
     out[1] = 0.5 * (qw * ox + qy * oz - qz * oy)

@@ -112,7 +112,6 @@ class WallLevel:
 
     coef: np.ndarray
     scale: float
-    u0: int
 
     def grid(self, ua: int, ub: int, va: int, vb: int) -> np.ndarray:
         """Level over rows va..vb-1 and columns ua..ub-1 of the picture (u relative to its
@@ -139,7 +138,7 @@ def wall_level(pic: np.ndarray) -> tuple[WallLevel, np.ndarray, np.ndarray] | No
     P, sc = _block_design(h, w)
     ok = np.abs(blocks - med) < 0.15 * med
     c, _ = _robust_fit(P, blocks.ravel(), ok.ravel())
-    return WallLevel(c, sc, 0), blocks, (c @ P).reshape(hb, wb)
+    return WallLevel(c, sc), blocks, (c @ P).reshape(hb, wb)
 
 
 @functools.lru_cache(maxsize=8)
