@@ -70,46 +70,36 @@ class ClipPlan:
     jobs: tuple[_Job, ...]
 
 
-def _early(frame: Frame, job: _Job, weave: bool) -> dict:
-    """What a frame's measurement needs that does not depend on the frame before: the mark
-    levels and, with `weave` (a top camera's frames that show the model), every gate-weave
-    patch's shift (`weave.search_all`)."""
-    img = frame.image
-    if img is None:
-        return {}
+def _marks(frame: Frame, job: _Job) -> dict:
+    """What a decoded frame's measurement needs that does not depend on the frame before:
+    the mark levels."""
     lamp = None if job.lamp_xy is None else np.asarray(job.lamp_xy)
-    out = {"box_level": marks.box_level(img, job.spec.marks.timing_lamp_box_px),
-           "lamp_level": marks.lamp_level(img, lamp)}
-    if weave and job.spec.kind != "side" and job.ref is not None:
-        from annulus.track.weave import search_all
-        out["searched"] = search_all(img, job.ref)
-    return out
+    return {"box_level": marks.box_level(frame.image, job.spec.marks.timing_lamp_box_px),
+            "lamp_level": marks.lamp_level(frame.image, lamp)}
 
 
 def _measured(frames, job: _Job):
     """(frame, row, JPEG) for each of `frames` in order, decoded ahead in a reader thread,
     each run of `CHUNK` frames measured from no prior."""
-    # The reader thread takes on the mark levels and (the frames showing the model) the gate
-    # weave's patch searches only when it has time to spare (a frame waiting: the readers
-    # are the slower); when decoding is the slower (a side clip) they are done here. The
-    # results are the same either way.
-    weave = [False]
-    prior = None
-
+    # The reader thread takes on the mark levels only when it has time to spare (a frame
+    # waiting: the readers are the slower); when decoding is the slower (a side clip) they
+    # are found here. The results are the same either way. (The top cameras' gate-weave
+    # searches are not taken on ahead: done there for every patch, against here only for
+    # those clear of the model, they cost more CPU than they saved.)
     def ahead(fr, spare):
-        return _early(fr, job, weave[0]) if spare else None
+        return _marks(fr, job) if spare and fr.image is not None else None
 
+    prior = None
     for i, (fr, early) in enumerate(prefetched(frames, work=ahead)):
         if i % CHUNK == 0:   # (a video's last run may go on past CHUNK frames)
             prior = None
         row, prior, jpeg = _measure(fr, job, prior, early)
-        weave[0] = row["status2d"] not in ("no_model", "damaged")
         yield fr, row, jpeg
 
 
 def _measure(frame: Frame, job: _Job, prior, early: dict | None = None):
     """Row of raw measurements for one decoded frame, the prior for the next, and JPEG.
-    `early`: `_early`'s for this frame, where already worked out."""
+    `early`: `_marks`'s for this frame, where already worked out."""
     from annulus.track.side.measure import measure_side  # the image readers
     from annulus.track.top.measure import measure_top
 
@@ -118,7 +108,7 @@ def _measure(frame: Frame, job: _Job, prior, early: dict | None = None):
     if img is None:
         row["status2d"] = "damaged"
         return row, None, b""
-    early = early or _early(frame, job, False)
+    early = early or _marks(frame, job)
     row["box_level"], row["lamp_level"] = early["box_level"], early["lamp_level"]
     intr = job.spec.intrinsics
     if job.spec.kind == "side":
@@ -127,8 +117,7 @@ def _measure(frame: Frame, job: _Job, prior, early: dict | None = None):
         prior = (cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"])
     else:
         cols, status, prior = measure_top(img, intr.picture_columns, prior, job.ref,
-                                          intr.principal_point_px, job.lamp_xy,
-                                          early.get("searched"))
+                                          intr.principal_point_px, job.lamp_xy)
     row.update(cols)
     row["status2d"] = status
     jpeg = b""

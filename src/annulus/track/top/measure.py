@@ -136,7 +136,7 @@ def _avoid(lamp_xy, m: FrameMeasurement | None, grow: float = 0.0) -> list:
 
 
 def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0, 376.0),
-                lamp_xy=None, searched=None):
+                lamp_xy=None):
     """(columns, status, prior for the next frame) for one top-camera frame, positions
     carried back through the picture's gate weave when a reference is given.
 
@@ -150,15 +150,14 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     previous frame's, its error is as large (0.03 px) but follows the previous frame's
     (lag-1 correlation 0.96 against 0.5): the base centre's sigma, scaled to the frame-to-
     frame scatter (`geometry.calibrate_sigma`), came out 7 times too small, and fusion's
-    cross-camera check could not make that up (tests/test_sigma_calibration.py).
-    `searched`: the frame's patch shifts (`weave.search_all`) when already found."""
+    cross-camera check could not make that up (tests/test_sigma_calibration.py)."""
     shift, m = None, None
     if ref is not None and ref.get("background") is not None:
         if prior is None:
             m = measure_frame(image, picture_columns, None, empty=ref.get("background_small"))
         near = prior if prior is not None else (m if m.outer is not None else None)
         if near is not None:
-            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0), searched=searched)
+            shift = register(image, ref, _avoid(lamp_xy, near, grow=8.0))
             if shift is not None:
                 bg = (lambda box: background_roi(ref, shift, box))
                 m = measure_frame(image, picture_columns, near, bg)
@@ -169,7 +168,7 @@ def measure_top(image, picture_columns, prior, ref=None, principal_point=(524.0,
     if ref is not None and shift is None and (m.outer is not None or m.inner is not None
                                               or m.has_light):
         # (nothing measured, nothing to carry back: no weave for an empty frame)
-        shift = register(image, ref, _avoid(lamp_xy, m), searched=searched)
+        shift = register(image, ref, _avoid(lamp_xy, m))
     if shift is not None:
         cols["weave_dx_px"], cols["weave_dy_px"], cols["weave_deg"] = shift
         cols = _unweave_top(cols, shift, principal_point)

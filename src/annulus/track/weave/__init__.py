@@ -29,10 +29,9 @@ from __future__ import annotations
 import math
 
 from annulus.track.weave import patches, wall
-from annulus.track.weave.patches import background_roi, search_all, with_background
+from annulus.track.weave.patches import background_roi, with_background
 
-__all__ = ["background_roi", "reference", "register", "search_all", "unweave",
-           "with_background"]
+__all__ = ["background_roi", "reference", "register", "unweave", "with_background"]
 
 TEXTURES = ("patches", "wall")
 
@@ -47,17 +46,16 @@ def reference(image, picture_columns: tuple[int, int], principal_point: tuple[fl
     return kind.reference(image, picture_columns, principal_point)
 
 
-def register(image, ref, avoid, guess=None, searched: dict | None = None
-             ) -> tuple[float, float, float] | None:
+def register(image, ref, avoid, guess=None) -> tuple[float, float, float] | None:
     """(dx, dy, turn_deg) of this frame's picture against `ref`, or None when it could not be
     registered. `avoid`: a box (u0, u1, v0, v1) or a list of boxes to leave out (the model,
-    the lamp). `guess` (the previous frame's weave) and `searched` (`search_all`'s result for
-    this frame) speed up the registration (`patches.register`, `wall.register`)."""
+    the lamp). `guess` (the previous frame's weave) speeds up the registration
+    (`patches.register`, `wall.register`)."""
     if avoid and not isinstance(avoid[0], (tuple, list)):
         avoid = [avoid]
     if isinstance(ref, wall.WallReference):
         return wall.register(image, ref, avoid or (), guess=guess)
-    return patches.register(image, ref, avoid, guess, searched)
+    return patches.register(image, ref, avoid, guess)
 
 
 def unweave(u: float, v: float, shift: tuple[float, float, float],

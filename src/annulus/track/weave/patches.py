@@ -146,15 +146,7 @@ def _search(cur_view: np.ndarray, rp: np.ndarray, ref: dict):
     return dx, dy
 
 
-def search_all(image: np.ndarray, ref: dict) -> dict:
-    """Every reference patch's shift in this frame (`_search`; None where it fails), wherever
-    the model is: `register(searched=...)` then keeps those clear of it. It needs nothing
-    from the frame before, so the reader thread can run it while the last frame is measured."""
-    return {(x0, y0): _search(image[y0:y0 + PATCH, x0:x0 + PATCH], rp, ref)
-            for (x0, y0), rp in ref["patches"].items()}
-
-
-def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | None = None
+def register(image: np.ndarray, ref: dict, avoid, guess=None
              ) -> tuple[float, float, float] | None:
     """(dx, dy, turn_deg) of this frame's picture against the reference, or None when no
     background patch could be matched. `avoid`: a list of boxes (u0, u1, v0, v1)
@@ -166,9 +158,7 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | N
     correlation; a patch whose refinement fails (too little texture, off the frame, moved
     more than LK_STEP from the guess) is searched as without a guess, and so is the whole
     frame when a refined patch's shift leaves the fitted weave by more than LK_AGREE (a stale
-    guess).
-
-    `searched`: `search_all`'s result for this frame, used instead of searching again."""
+    guess)."""
     cx, cy = ref["pp"]
     grads = ref.get("gradients") if guess is not None else None
     if grads is not None:
@@ -189,8 +179,7 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | N
                 found = (dx, dy)
         warm.append(found is not None)
         if found is None:
-            found = (searched[(x0, y0)] if searched is not None
-                     else _search(image[y0:y0 + PATCH, x0:x0 + PATCH], rp, ref))
+            found = _search(image[y0:y0 + PATCH, x0:x0 + PATCH], rp, ref)
         if found is None:
             warm.pop()
             continue
@@ -211,7 +200,7 @@ def register(image: np.ndarray, ref: dict, avoid, guess=None, searched: dict | N
     off = np.hypot(*(A @ sol - S.reshape(-1)).reshape(-1, 2).T)
     if grads is not None and off[np.array(warm)].max(initial=0.0) > LK_AGREE:
         # the patches disagree: a stale guess let some settle in a wrong dip; search them all
-        return register(image, ref, avoid, None, searched)
+        return register(image, ref, avoid, None)
     return float(sol[0]), float(sol[1]), float(math.degrees(sol[2]))
 
 
