@@ -42,12 +42,14 @@ def first_run(short_drop, tmp_path_factory):
     return res
 
 
-def test_drop_outputs(first_run):
+def test_drop_outputs(first_run, short_drop):
     import os
 
     from rerun.chunk import RrdReader
 
     import annulus
+    from annulus.footage.manifest import read_manifest
+    from annulus.report.drop import inputs_digest
 
     res = first_run
     mask = os.umask(0o022)
@@ -68,6 +70,8 @@ def test_drop_outputs(first_run):
         assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
         assert len(doc["inputs_digest"]) == 64
     assert diag["inputs_digest"] == fit["inputs_digest"]
+    # (hashed in a thread beside the tracking: the same as hashed afterwards, here)
+    assert fit["inputs_digest"] == inputs_digest(read_manifest(short_drop / "manifest.toml"))
     assert diag["verdict"]["model"] in ("baseline", "extended")
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):
         assert k in fit

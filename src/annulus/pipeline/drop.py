@@ -148,12 +148,16 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = No
     `start_tracks`, when a campaign started them already)."""
     from annulus.match import bracket_curves
     from annulus.match.forward import drop_data
-    from annulus.report.drop import write_tables
+    from annulus.report.drop import inputs_digest, write_tables
     from annulus.report.verdict import of_results
 
     say = st.say
     say(f"annulus-drop: {m.id}: tracking and fusing")
     tr = (tracked or start_tracks(m, st))()
+    # every clip's content hashed for the outputs' inputs_digest in a thread beside the
+    # fusion, which leaves a core idle (the tracking has none to spare; with the cache on,
+    # the digests taken for the track keys are remembered and this costs nothing)
+    digest = ex.beside(inputs_digest, m, st.cache.memo_dir)
     fd = st.fuse(m, tr)()
     tables = write_tables(out, fd)   # before the fit: the tables stand if it fails
     data = drop_data(fd, m.model, m.density_slug_ft3)
@@ -165,16 +169,17 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = No
     fit = fitted()
     r = DropResult(m, fd, data, fit, diag, of_results(fit, diag, m.id), speed,
                    bracket_curves(fit, data), out, tuple(tables), tr.clips)
-    return write(r, st, rerun)
+    return write(r, st, rerun, digest())
 
 
-def write(r: DropResult, st: Stages, rerun: bool) -> DropResult:
-    """The result's files (`annulus.report.drop.write_drop`; drop.rrd with `rerun`)."""
+def write(r: DropResult, st: Stages, rerun: bool, digest: str) -> DropResult:
+    """The result's files (`annulus.report.drop.write_drop`, `digest` their inputs';
+    drop.rrd with `rerun`)."""
     from dataclasses import replace
 
-    from annulus.report.drop import inputs_digest, write_drop
+    from annulus.report.drop import write_drop
 
-    paths = [*r.paths, *write_drop(r, inputs_digest(r.manifest, st.cache.memo_dir))]
+    paths = [*r.paths, *write_drop(r, digest)]
     if rerun:
         from annulus.viz.write import write_drop_recording
 
