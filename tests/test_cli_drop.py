@@ -280,14 +280,13 @@ def test_dask_cluster_run_is_the_local_run(first_run, short_drop, tmp_path, caps
 
 
 def test_one_worker_gives_the_files_of_two(first_run, short_drop, tmp_path):
-    """--workers 1 (every clip read in this process, run after run of frames) and the
-    default two (every clip's runs queued on the pool at once): the same files, byte for
-    byte."""
+    """--workers 1 (every clip read in this process, run after run of frames, and the
+    figures drawn here) and the default two (every clip's runs queued on the pool at once,
+    the figures drawn on its workers): the same files, byte for byte."""
     res = tmp_path / "res"
     assert main([str(short_drop / "manifest.toml"), "--out", str(res), "--workers", "1",
                  "--no-cache"]) == 0
-    for f in ("fused.csv", "fit.json", "diagnosis.json", "tracks/mitchel10.csv",
-              "tracks/milliken6.csv"):
+    for f in (*OUTPUTS, "swerve.png", "swerve.pdf"):
         assert (res / f).read_bytes() == (first_run / f).read_bytes(), f
 
 

@@ -15,6 +15,7 @@ Each stage runs behind the cache and submits its parallel work to one executor
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
@@ -179,7 +180,8 @@ def write(r: DropResult, st: Stages, rerun: bool, digest: str) -> DropResult:
 
     from annulus.report.drop import write_drop
 
-    paths = [*r.paths, *write_drop(r, digest)]
+    # the figures drawn on the pool's workers, idle by now, while the rest is written here
+    paths = [*r.paths, *write_drop(r, digest, functools.partial(ex.later, ex.warm(st.executor)))]
     if rerun:
         from annulus.viz.write import write_drop_recording
 

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -117,18 +119,44 @@ def write_tables(out: Path, fd) -> list[Path]:
     return paths + list(write_outputs(fd, out))
 
 
-def write_drop(r, digest: str | None) -> list[Path]:
+def write_drop(r, digest: str | None, later: Later | None = None) -> list[Path]:
     """The rest of one drop's files in `r.folder`, from its result
     (`annulus.pipeline.DropResult`): fit.json, diagnosis.json, the figures and report.md.
-    Returns the paths written."""
+    Returns the paths written. `later(fn, *args)`: where the figures are drawn (a thunk for
+    the result; default here, when asked)."""
     return write_drop_results(Path(r.folder), r.manifest, r.fused, r.fit, r.data,
-                              r.diagnosis, r.speed_fps, digest, r.verdict, r.curves)
+                              r.diagnosis, r.speed_fps, digest, r.verdict, r.curves, later)
+
+
+Later = Callable[..., Callable[[], Any]]
+
+
+def _here(fn, *args, **kw) -> Callable[[], Any]:
+    return lambda: fn(*args, **kw)
+
+
+def _figure(later: Later | None, figure, *args, **kw) -> Callable[[], tuple[Path, str]]:
+    """`figure(*args, **kw)` (of `annulus.report.figures`) drawn where `later` runs it
+    (`figures.drawn`: no file written there) and written here when its result is asked for:
+    the figures of a drop are drawn side by side on the pool's workers while this process
+    writes the rest."""
+    from annulus.report import figures
+
+    pending = (later or _here)(figures.drawn, figure, *args, **kw)
+    done: list = []
+
+    def result() -> tuple[Path, str]:
+        if not done:
+            done.append(figures.written(pending()))
+        return done[0]
+    return result
 
 
 def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
-                       digest: str | None, v: Verdict, curves) -> list[Path]:
+                       digest: str | None, v: Verdict, curves, later: Later | None = None
+                       ) -> list[Path]:
     """fit.json, diagnosis.json, the figures and report.md of one drop in `out`, opening
-    with the verdict `v`; returns the paths written."""
+    with the verdict `v`; returns the paths written. `later`: see `write_drop`."""
     from annulus.diagnose.residuals import body_lines_hz
     from annulus.match.forward import predict
     from annulus.report import figures
@@ -138,13 +166,16 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
              write_text(out / "fit.json", json_text(fit_document(fit, meta)))]
     xi_model, label, xi_rejected = describing_curves(fit, data, diag)
     resid = data.xi_deg - predict(data, fit.theta)
-    first = figures.verdict_figure(data.t_s, data.xi_deg, data.sigma_deg, xi_model, label,
-                                   xi_rejected, v.headline(), out / "verdict.png")
-    figs = [figures.alpha_vs_impact(curves, out / "alpha_vs_impact.png",
-                                    rejected=v.baseline_failed),
-            figures.alpha_beta(fd.table, out / "alpha_beta.png"),
-            figures.residuals(data.t_s, resid, body_lines_hz(m.model, fit.p_rps, speed_fps),
-                              out / "residuals.png")]
+    first = _figure(later, figures.verdict_figure, data.t_s, data.xi_deg, data.sigma_deg,
+                    xi_model, label, xi_rejected, v.headline(), out / "verdict.png")
+    figs = [_figure(later, figures.alpha_vs_impact, curves, out / "alpha_vs_impact.png",
+                    rejected=v.baseline_failed),
+            _figure(later, figures.alpha_beta, fd.table, out / "alpha_beta.png"),
+            _figure(later, figures.residuals, data.t_s, resid,
+                    body_lines_hz(m.model, fit.p_rps, speed_fps), out / "residuals.png")]
+    aero = aero_section(fit, m.model, data, out, figs, later)
+    diag_lines = diagnosis_section(diag, m.model, speed_fps, out, figs, later)
+    first = first()
     lines = [f"# Drop {m.id}: {m.model.id} ({m.model.shape})", "", *v.markdown(),
              f"![{first[0].stem}]({first[0].name})", "", first[1], ""]
     cd, cm = fit.params["Cdyn"], fit.params["Cmalpha"]
@@ -154,7 +185,7 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
               (f"Baseline C_dyn = {cd.value:.4f} +- {cd.sigma:.4f}, baseline C_malpha = "
                f"{cm.value:.4f} +- {cm.sigma:.4f}; residual RMS {fit.rms_deg:.3f} deg over "
                f"{fit.n} samples{'' if fit.converged else ' (fit did not converge)'}."), ""]
-    lines += aero_section(fit, m.model, data, out, figs)
+    lines += aero
     lines += [f"**Warning:** {w}." for w in fit.warnings]
     lines += [f"Not identifiable: {k} ({v_})." for k, v_ in fit.not_identifiable.items()]
     lines += [""]
@@ -166,17 +197,19 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
     lines += [f"Cameras used: {', '.join(fd.cameras)}; flagged: {', '.join(flagged) or 'none'}.",
               ""]
     lines += [f"Notes: {n}" for n in fd.notes] + [""]
-    for path, text in figs:
+    figs = [f() for f in figs]   # (the diagnosis's figure, last, is in its section)
+    for path, text in figs[:-1]:
         lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    lines += diagnosis_section(diag, m.model, speed_fps, out, figs)
+    lines += diag_lines()
     paths.append(write_text(out / "report.md", "\n".join(lines)))
     return paths + [f for path, _ in [first, *figs] for f in (path, path.with_suffix(".pdf"))]
 
 
-def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
+def aero_section(fit, model, data, out: Path, figs: list, later: Later | None = None
+                 ) -> list[str]:
     """report.md's aerodynamics from the data: the fitted C_D, C_Lalpha, C_malpha beside
     the table's nominal values (the difference in sigmas), what carried each, and the swerve
-    figure (appended to `figs`)."""
+    figure (its thunk appended to `figs`: `_figure`)."""
     from annulus.match.forward import predict_obs
     from annulus.report import figures
 
@@ -208,15 +241,16 @@ def aero_section(fit, model, data, out: Path, figs: list) -> list[str]:
     elif data is not None and data.has_path:
         _, sim = predict_obs(data, fit.theta)
         if sim is not None:
-            figs.append(figures.swerve(data.cg_t_s, data.cg_xy_ft, sim, data.cg_sigma_ft,
-                                       out / "swerve.png"))
+            figs.append(_figure(later, figures.swerve, data.cg_t_s, data.cg_xy_ft, sim,
+                                data.cg_sigma_ft, out / "swerve.png"))
     return lines
 
 
-def diagnosis_section(diag, model, V: float, out: Path, figs: list | None = None
-                      ) -> list[str]:
-    """report.md's diagnosis: the named cause, the evidence, the gain, the candidates, and
-    the figure of both models against the measurement (appended to `figs`)."""
+def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later | None = None
+                      ) -> Callable[[], list[str]]:
+    """report.md's diagnosis (a thunk: its figure is drawn by `later`): the named cause, the
+    evidence, the gain, the candidates, and the figure of both models against the
+    measurement (its thunk appended to `figs`: `_figure`)."""
     from annulus.diagnose.residuals import body_lines_hz
     from annulus.diagnose.xifit import model_xi
     from annulus.report import figures
@@ -228,10 +262,9 @@ def diagnosis_section(diag, model, V: float, out: Path, figs: list | None = None
     if diag.extended is not None and diag.extended.fit is not None:
         xe = model_xi(inp, diag.extended.fit.theta, diag.extended.fit.ext)
     lines_hz = body_lines_hz(model, inp.data.p_rps, V)
-    path, text = figures.diagnosis(inp.data.t_s, inp.data.xi_deg, xb, xe, diag.named_cause,
-                                   lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
-    if figs is not None:
-        figs.append((path, text))
+    fig = _figure(later, figures.diagnosis, inp.data.t_s, inp.data.xi_deg, xb, xe,
+                  diag.named_cause, lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
+    figs.append(fig)
     out_lines = ["## Discrepancy diagnosis", "", f"Named cause: **{diag.named_cause}**.", "",
                  j["evidence"], ""]
     if j["gain"]:
@@ -251,5 +284,8 @@ def diagnosis_section(diag, model, V: float, out: Path, figs: list | None = None
     out_lines += ["Candidates (delta BIC over the baseline): " + ", ".join(
         f"{c['effect']} {c['delta_bic']:.1f}" for c in j["candidates"]
         if c["delta_bic"] is not None) + ".", ""]
-    out_lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    return out_lines
+
+    def with_figure() -> list[str]:
+        path, text = fig()
+        return [*out_lines, f"![{path.stem}]({path.name})", "", text, ""]
+    return with_figure

@@ -12,31 +12,79 @@ shows.
 
 from __future__ import annotations
 
+import contextvars
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
 from annulus.footage.atomic import write_bytes
 
+_KEPT: contextvars.ContextVar[dict | None] = contextvars.ContextVar("kept", default=None)
+
+
+def _subplots(*args, **kw):
+    """pyplot.subplots, with matplotlib loaded at a process's first figure: a process whose
+    figures are drawn on a pool's workers (`drawn`) never loads it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(*args, **kw)
+
 
 def _save(fig, path: Path) -> Path:
     """The figure as PNG at `path` and as PDF beside it (same name, .pdf); no time stamps in
-    either, so a re-run writes the same bytes."""
+    either, so a re-run writes the same bytes. Inside `drawn` the bytes are kept, not
+    written."""
     import io
 
     png, pdf = io.BytesIO(), io.BytesIO()
     fig.savefig(png, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
     fig.savefig(pdf, format="pdf", bbox_inches="tight",
                 metadata={"CreationDate": None, "Creator": None, "Producer": None})
+    import matplotlib.pyplot as plt
+
     plt.close(fig)
+    kept = _KEPT.get()
+    if kept is not None:
+        kept[Path(path)] = (png.getvalue(), pdf.getvalue())
+        return Path(path)
     write_bytes(Path(path).with_suffix(".pdf"), pdf.getvalue())
     return write_bytes(path, png.getvalue())
+
+
+@dataclass(frozen=True)
+class Drawn:
+    """A figure drawn in memory (`drawn`): where it goes, its text, its PNG and PDF."""
+
+    path: Path
+    text: str
+    png: bytes
+    pdf: bytes
+
+
+def drawn(figure: Callable[..., tuple[Path, str]], *args, **kw) -> Drawn:
+    """`figure(*args, **kw)` (one of this module's figures) drawn without writing a file, so
+    that a worker process can draw it and the process that owns the outputs write it
+    (`written`): the same bytes as drawn there."""
+    token = _KEPT.set({})
+    try:
+        path, text = figure(*args, **kw)
+        png, pdf = _KEPT.get()[path]
+    finally:
+        _KEPT.reset(token)
+    return Drawn(path, text, png, pdf)
+
+
+def written(d: Drawn) -> tuple[Path, str]:
+    """A drawn figure's PNG and PDF written (atomically); (its path, its text)."""
+    write_bytes(d.path.with_suffix(".pdf"), d.pdf)
+    return write_bytes(d.path, d.png), d.text
 
 
 def verdict_figure(t: np.ndarray, xi_obs: np.ndarray, sigma: np.ndarray, xi_model: np.ndarray,
@@ -44,7 +92,7 @@ def verdict_figure(t: np.ndarray, xi_obs: np.ndarray, sigma: np.ndarray, xi_mode
                    ) -> tuple[Path, str]:
     """alpha_t = |xi| of the data, of the model that describes the drop and (when it was
     rejected) of the baseline, over the data's own time span."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = _subplots(figsize=(7.5, 4.2))
     ax.errorbar(t, np.abs(xi_obs), yerr=sigma, fmt=".", ms=2, lw=0.4, color="0.35",
                 label="measured (fused)", zorder=1)
     if xi_rejected is not None:
@@ -67,7 +115,7 @@ def alpha_vs_impact(curves: pd.DataFrame, path: Path, rejected: bool = False
                     ) -> tuple[Path, str]:
     """The curves over the data's span only (a simulation run back before the first sample
     says nothing the data can check)."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = _subplots(figsize=(7.5, 4.2))
     data = curves[curves.curve == "data"]
     lo, hi = data.t_to_impact_s.min(), data.t_to_impact_s.max()
     ax.errorbar(data.t_to_impact_s, data.alpha_t_deg, yerr=data.sigma_alpha_deg, fmt=".",
@@ -92,7 +140,7 @@ def alpha_vs_impact(curves: pd.DataFrame, path: Path, rejected: bool = False
 def alpha_beta(fused: pd.DataFrame, path: Path) -> tuple[Path, str]:
     a = np.radians(fused.alpha_t_deg.to_numpy())
     ph = np.radians(fused.phase_deg.to_numpy())
-    fig, ax = plt.subplots(figsize=(5, 5))
+    fig, ax = _subplots(figsize=(5, 5))
     ax.plot(np.degrees(a * np.cos(ph)), np.degrees(a * np.sin(ph)), lw=0.7)
     ax.set_aspect("equal")
     ax.set_xlabel("alpha_t cos(phase), toward +x of B (deg)")
@@ -108,7 +156,7 @@ def residuals(t: np.ndarray, r_deg: np.ndarray, lines_hz: dict[str, float], path
     """r_deg: complex residual (measured minus fitted complex yaw), degrees."""
     ok = np.isfinite(r_deg)
     t, r = t[ok], r_deg[ok]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6))
+    fig, (a1, a2) = _subplots(2, 1, figsize=(7.5, 6))
     a1.plot(t, r.real, lw=0.6, label="x component")
     a1.plot(t, r.imag, lw=0.6, label="y component")
     a1.set_xlabel("time since release (s)")
@@ -130,7 +178,7 @@ def swerve(t: np.ndarray, obs_xy: np.ndarray, sim_xy: np.ndarray, sigma: np.ndar
     A = np.column_stack([np.ones_like(tt), tt]) / sigma[:, None]
     line = np.column_stack([np.ones_like(tt), tt]) @ np.linalg.lstsq(
         A, (obs_xy - sim_xy) / sigma[:, None], rcond=None)[0]
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for k, (ax, name) in enumerate(zip(axes, ("x", "y"))):
         ax.plot(t, 12 * (obs_xy[:, k] - line[:, k]), lw=0.7, label="measured (fused)")
         ax.plot(t, 12 * sim_xy[:, k], lw=1.0, ls="--", label="fitted 6-DOF")
@@ -172,7 +220,7 @@ def diagnosis(t: np.ndarray, xi_obs: np.ndarray, xi_base: np.ndarray,
               noise_deg: float, path: Path) -> tuple[Path, str]:
     """The baseline and the extended model against the measurement, and the residual
     spectra of both."""
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.5, 6.5))
+    fig, (a1, a2) = _subplots(2, 1, figsize=(7.5, 6.5))
     a1.plot(t, np.abs(xi_obs), ".", ms=1.5, color="0.3", label="measured (fused)")
     a1.plot(t, np.abs(xi_base), lw=1.2, color="tab:blue", label="baseline fit")
     if xi_ext is not None:
@@ -234,7 +282,7 @@ def cdyn_vs_roll(drops: pd.DataFrame, campaigns: dict[str, tuple[float, float] |
     if has_cond:
         panels.append(("Cdyn_cond", "sigma_Cdyn_cond",
                        "C_Lalpha held at the table value (the paper's reading)"))
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.2 * len(panels), 5.6), sharey=True,
+    fig, axes = _subplots(1, len(panels), figsize=(6.2 * len(panels), 5.6), sharey=True,
                              squeeze=False, layout="constrained")
     others = iter(["tab:pink", "tab:gray", "tab:olive", "tab:cyan"])
     models = list(dict.fromkeys(drops.model))
