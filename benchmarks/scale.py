@@ -17,7 +17,8 @@ Without --drop it renders drop 16's `--cameras` over `--window` s to /tmp/annulu
   of its worker pool included) against the time to decode all its frames in one process,
   and where that run's time went, stage by stage (the fit runs alongside the diagnosis, so
   its line is only the wait for it), with the rerun recording (--rerun, not in the end to
-  end) timed after it.
+  end) timed after it. The figures are drawn on the pool's workers while the report is
+  written: their line is what this process waits for them and writes them.
 
 BLAS threads are limited to one before numpy loads. Timings are of one run each: on a
 machine shared with other work, say so beside the numbers.
@@ -92,10 +93,10 @@ STAGES = {  # label: where annulus-drop spends it (in this process; a starter's 
     "fusion": ("annulus.pipeline.stages", None, "_fuse"),
     "diagnosis (fit alongside)": ("annulus.pipeline.drop", None, "diagnosis"),
     "fit (what is left of it)": ("annulus.pipeline.stages", "Stages", "_fit_start"),
-    "figures": ("annulus.report.figures", None, ("alpha_vs_impact", "alpha_beta", "residuals",
-                                                 "diagnosis")),
+    # (drawn on the pool's workers: what this process waits for them, and writes them)
+    "figures": ("annulus.report.drop", None, "_figure"),
 }
-STARTERS = ("tracking", "fit (what is left of it)")
+STARTERS = ("tracking", "fit (what is left of it)", "figures")
 
 
 @contextlib.contextmanager
