@@ -249,3 +249,19 @@ def test_work_beside_gives_its_result_and_its_error_where_asked():
     failed = beside(int, "not a number")
     with pytest.raises(ValueError, match="not a number"):
         failed()
+
+
+def test_a_figure_drawn_elsewhere_is_the_figure_drawn_here(tmp_path):
+    """`figures.drawn` (a pool worker's side) writes nothing and keeps the bytes that drawing
+    the figure here writes; `figures.written` puts them where the figure goes."""
+    from annulus.report import figures
+
+    t = np.linspace(0.0, 2.0, 200)
+    r = 0.05 * np.sin(2 * np.pi * 3.0 * t)
+    here = figures.residuals(t, r, {"p": 1.3}, tmp_path / "here.png")
+    d = figures.drawn(figures.residuals, t, r, {"p": 1.3}, tmp_path / "there.png")
+    assert not (tmp_path / "there.png").exists() and not (tmp_path / "there.pdf").exists()
+    assert d.png == (tmp_path / "here.png").read_bytes()
+    assert d.pdf == (tmp_path / "here.pdf").read_bytes()
+    assert figures.written(d) == (tmp_path / "there.png", here[1])
+    assert (tmp_path / "there.pdf").read_bytes() == d.pdf

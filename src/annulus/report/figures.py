@@ -43,19 +43,18 @@ def _save(fig, path: Path) -> Path:
     written."""
     import io
 
+    import matplotlib.pyplot as plt
+
     png, pdf = io.BytesIO(), io.BytesIO()
     fig.savefig(png, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
     fig.savefig(pdf, format="pdf", bbox_inches="tight",
                 metadata={"CreationDate": None, "Creator": None, "Producer": None})
-    import matplotlib.pyplot as plt
-
     plt.close(fig)
     kept = _KEPT.get()
     if kept is not None:
         kept[Path(path)] = (png.getvalue(), pdf.getvalue())
         return Path(path)
-    write_bytes(Path(path).with_suffix(".pdf"), pdf.getvalue())
-    return write_bytes(path, png.getvalue())
+    return written(Drawn(Path(path), "", png.getvalue(), pdf.getvalue()))[0]
 
 
 @dataclass(frozen=True)
