@@ -119,11 +119,11 @@ def write_tables(out: Path, fd) -> list[Path]:
     return paths + list(write_outputs(fd, out))
 
 
-def write_drop(r, digest: str | None, later: Later | None = None) -> list[Path]:
+def write_drop(r, digest: str | None, later: Later) -> list[Path]:
     """The rest of one drop's files in `r.folder`, from its result
     (`annulus.pipeline.DropResult`): fit.json, diagnosis.json, the figures and report.md.
-    Returns the paths written. `later(fn, *args)`: where the figures are drawn (a thunk for
-    the result; default here, when asked)."""
+    Returns the paths written. `later(fn, *args)`: fn(*args) started where the figures are
+    drawn, a thunk for its result (`annulus.pipeline.executor.later` on the run's pool)."""
     return write_drop_results(Path(r.folder), r.manifest, r.fused, r.fit, r.data,
                               r.diagnosis, r.speed_fps, digest, r.verdict, r.curves, later)
 
@@ -131,18 +131,14 @@ def write_drop(r, digest: str | None, later: Later | None = None) -> list[Path]:
 Later = Callable[..., Callable[[], Any]]
 
 
-def _here(fn, *args, **kw) -> Callable[[], Any]:
-    return lambda: fn(*args, **kw)
-
-
-def _figure(later: Later | None, figure, *args, **kw) -> Callable[[], tuple[Path, str]]:
+def _figure(later: Later, figure, *args, **kw) -> Callable[[], tuple[Path, str]]:
     """`figure(*args, **kw)` (of `annulus.report.figures`) drawn where `later` runs it
     (`figures.drawn`: no file written there) and written here when its result is asked for:
     the figures of a drop are drawn side by side on the pool's workers while this process
     writes the rest."""
     from annulus.report import figures
 
-    pending = (later or _here)(figures.drawn, figure, *args, **kw)
+    pending = later(figures.drawn, figure, *args, **kw)
     done: list = []
 
     def result() -> tuple[Path, str]:
@@ -153,8 +149,7 @@ def _figure(later: Later | None, figure, *args, **kw) -> Callable[[], tuple[Path
 
 
 def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
-                       digest: str | None, v: Verdict, curves, later: Later | None = None
-                       ) -> list[Path]:
+                       digest: str | None, v: Verdict, curves, later: Later) -> list[Path]:
     """fit.json, diagnosis.json, the figures and report.md of one drop in `out`, opening
     with the verdict `v`; returns the paths written. `later`: see `write_drop`."""
     from annulus.diagnose.residuals import body_lines_hz
@@ -205,8 +200,7 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
     return paths + [f for path, _ in [first, *figs] for f in (path, path.with_suffix(".pdf"))]
 
 
-def aero_section(fit, model, data, out: Path, figs: list, later: Later | None = None
-                 ) -> list[str]:
+def aero_section(fit, model, data, out: Path, figs: list, later: Later) -> list[str]:
     """report.md's aerodynamics from the data: the fitted C_D, C_Lalpha, C_malpha beside
     the table's nominal values (the difference in sigmas), what carried each, and the swerve
     figure (its thunk appended to `figs`: `_figure`)."""
@@ -246,7 +240,7 @@ def aero_section(fit, model, data, out: Path, figs: list, later: Later | None = 
     return lines
 
 
-def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later | None = None
+def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later
                       ) -> Callable[[], list[str]]:
     """report.md's diagnosis (a thunk: its figure is drawn by `later`): the named cause, the
     evidence, the gain, the candidates, and the figure of both models against the
