@@ -70,7 +70,7 @@ def test_drop_outputs(first_run, short_drop):
         assert doc["annulus_version"] == annulus.__version__ and doc["schema_version"] == 1
         assert len(doc["inputs_digest"]) == 64
     assert diag["inputs_digest"] == fit["inputs_digest"]
-    # (hashed in a thread beside the tracking: the same as hashed afterwards, here)
+    # (hashed on a worker beside the fusion: the same as hashed afterwards, here)
     assert fit["inputs_digest"] == inputs_digest(read_manifest(short_drop / "manifest.toml"))
     assert diag["verdict"]["model"] in ("baseline", "extended")
     for k in ("model", "params", "correlation", "rms_deg", "n", "converged", "fixed"):

@@ -240,17 +240,6 @@ def test_progress_off_a_terminal_is_a_plain_line_now_and_then():
     assert s.getvalue() == ""   # an error's line stays the last word
 
 
-def test_work_beside_gives_its_result_and_its_error_where_asked():
-    """`executor.beside`: the result of work run in a thread, or its exception, raised only
-    when the result is asked for."""
-    from annulus.pipeline.executor import beside
-
-    assert beside(sum, [1, 2, 3])() == 6
-    failed = beside(int, "not a number")
-    with pytest.raises(ValueError, match="not a number"):
-        failed()
-
-
 def test_a_figure_drawn_elsewhere_is_the_figure_drawn_here(tmp_path):
     """`figures.drawn` (a pool worker's side) writes nothing and keeps the bytes that drawing
     the figure here writes; `figures.written` puts them where the figure goes."""

@@ -155,10 +155,11 @@ def analyse(m, out: Path, st: Stages, tracked: Callable[[], Tracked] | None = No
     say = st.say
     say(f"annulus-drop: {m.id}: tracking and fusing")
     tr = (tracked or start_tracks(m, st))()
-    # every clip's content hashed for the outputs' inputs_digest in a thread beside the
-    # fusion, which leaves a core idle (the tracking has none to spare; with the cache on,
-    # the digests taken for the track keys are remembered and this costs nothing)
-    digest = ex.beside(inputs_digest, m, st.cache.memo_dir)
+    # every clip's content hashed for the outputs' inputs_digest on a worker, idle while
+    # the fusion runs here (the tracking has no core to spare, and a thread here would take
+    # the GIL from the fusion at every file; with the cache on, the digests taken for the
+    # track keys are remembered and this costs nothing)
+    digest = ex.later(ex.warm(st.executor), inputs_digest, m, st.cache.memo_dir)
     fd = st.fuse(m, tr)()
     tables = write_tables(out, fd)   # before the fit: the tables stand if it fails
     data = drop_data(fd, m.model, m.density_slug_ft3)

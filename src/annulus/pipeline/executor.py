@@ -15,9 +15,8 @@ from __future__ import annotations
 
 import atexit
 import multiprocessing as mp
-import threading
 from collections.abc import Callable
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor
 from typing import Any
 
 _POOL: dict[int, ProcessPoolExecutor] = {}
@@ -65,22 +64,6 @@ def later(executor: Executor | None, fn: Callable, *args, **kw) -> Callable[[], 
     if executor is None:
         return lambda: fn(*args, **kw)
     return executor.submit(fn, *args, **kw).result
-
-
-def beside(fn: Callable, *args) -> Callable[[], Any]:
-    """fn(*args) started in a thread of this process (for work that lets go of the GIL: file
-    reads, hashing); call the result to wait for it. A daemon thread: an interrupted command
-    does not wait for it."""
-    fut: Future = Future()
-
-    def run() -> None:
-        try:
-            fut.set_result(fn(*args))
-        except BaseException as exc:  # noqa: BLE001 - raised where the result is asked for
-            fut.set_exception(exc)
-
-    threading.Thread(target=run, name=getattr(fn, "__name__", "beside"), daemon=True).start()
-    return fut.result
 
 
 def end_pool(pool: ProcessPoolExecutor) -> None:
