@@ -139,13 +139,7 @@ def _figure(later: Later, figure, *args, **kw) -> Callable[[], tuple[Path, str]]
     from annulus.report import figures
 
     pending = later(figures.drawn, figure, *args, **kw)
-    done: list = []
-
-    def result() -> tuple[Path, str]:
-        if not done:
-            done.append(figures.written(pending()))
-        return done[0]
-    return result
+    return lambda: figures.written(pending())
 
 
 def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
@@ -169,7 +163,7 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
             _figure(later, figures.residuals, data.t_s, resid,
                     body_lines_hz(m.model, fit.p_rps, speed_fps), out / "residuals.png")]
     aero = aero_section(fit, m.model, data, out, figs, later)
-    diag_lines = diagnosis_section(diag, m.model, speed_fps, out, figs, later)
+    diag_section = diagnosis_section(diag, m.model, speed_fps, out, later)
     first = first()
     lines = [f"# Drop {m.id}: {m.model.id} ({m.model.shape})", "", *v.markdown(),
              f"![{first[0].stem}]({first[0].name})", "", first[1], ""]
@@ -192,12 +186,14 @@ def write_drop_results(out: Path, m, fd, fit, data, diag, speed_fps: float,
     lines += [f"Cameras used: {', '.join(fd.cameras)}; flagged: {', '.join(flagged) or 'none'}.",
               ""]
     lines += [f"Notes: {n}" for n in fd.notes] + [""]
-    figs = [f() for f in figs]   # (the diagnosis's figure, last, is in its section)
-    for path, text in figs[:-1]:
+    figs = [f() for f in figs]
+    for path, text in figs:
         lines += [f"![{path.stem}]({path.name})", "", text, ""]
-    lines += diag_lines()
+    diag_lines, diag_fig = diag_section()
+    lines += diag_lines
     paths.append(write_text(out / "report.md", "\n".join(lines)))
-    return paths + [f for path, _ in [first, *figs] for f in (path, path.with_suffix(".pdf"))]
+    return paths + [f for path, _ in [first, *figs, diag_fig]
+                    for f in (path, path.with_suffix(".pdf"))]
 
 
 def aero_section(fit, model, data, out: Path, figs: list, later: Later) -> list[str]:
@@ -240,11 +236,11 @@ def aero_section(fit, model, data, out: Path, figs: list, later: Later) -> list[
     return lines
 
 
-def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later
-                      ) -> Callable[[], list[str]]:
-    """report.md's diagnosis (a thunk: its figure is drawn by `later`): the named cause, the
-    evidence, the gain, the candidates, and the figure of both models against the
-    measurement (its thunk appended to `figs`: `_figure`)."""
+def diagnosis_section(diag, model, V: float, out: Path, later: Later
+                      ) -> Callable[[], tuple[list[str], tuple[Path, str]]]:
+    """report.md's diagnosis, as a thunk for (its lines, its figure's path and text): the
+    named cause, the evidence, the gain, the candidates, and the figure of both models
+    against the measurement (drawn by `later`: `_figure`)."""
     from annulus.diagnose.residuals import body_lines_hz
     from annulus.diagnose.xifit import model_xi
     from annulus.report import figures
@@ -258,7 +254,6 @@ def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later
     lines_hz = body_lines_hz(model, inp.data.p_rps, V)
     fig = _figure(later, figures.diagnosis, inp.data.t_s, inp.data.xi_deg, xb, xe,
                   diag.named_cause, lines_hz, diag.noise_floor_deg, out / "diagnosis.png")
-    figs.append(fig)
     out_lines = ["## Discrepancy diagnosis", "", f"Named cause: **{diag.named_cause}**.", "",
                  j["evidence"], ""]
     if j["gain"]:
@@ -279,7 +274,7 @@ def diagnosis_section(diag, model, V: float, out: Path, figs: list, later: Later
         f"{c['effect']} {c['delta_bic']:.1f}" for c in j["candidates"]
         if c["delta_bic"] is not None) + ".", ""]
 
-    def with_figure() -> list[str]:
+    def with_figure() -> tuple[list[str], tuple[Path, str]]:
         path, text = fig()
-        return [*out_lines, f"![{path.stem}]({path.name})", "", text, ""]
+        return [*out_lines, f"![{path.stem}]({path.name})", "", text, ""], (path, text)
     return with_figure
